@@ -1,0 +1,53 @@
+cmake_minimum_required(VERSION 3.25)
+# C is enabled because Debian's FindHDF5 needs it.
+project(flume_twin LANGUAGES C CXX VERSION 0.1)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+# No -ffast-math: runs must be bit-reproducible and NaN checks must work.
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -march=x86-64-v2 -DNDEBUG")
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(spdlog REQUIRED)
+find_package(tomlplusplus REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_package(Catch2 2 REQUIRED)
+
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+# sim/: scene -> model -> state, step(). Knows no file format beyond the scene TOML.
+add_library(flume_sim
+  sim/scene.cpp sim/contact_law.cpp sim/model.cpp sim/state.cpp sim/neighbors.cpp
+  sim/step.cpp sim/fill.cpp sim/diagnostics.cpp)
+target_include_directories(flume_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(flume_sim PUBLIC Eigen3::Eigen tomlplusplus::tomlplusplus spdlog::spdlog OpenMP::OpenMP_CXX)
+
+# data/: HDF5 run files, XDMF sidecars, checkpoints.
+add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp)
+target_include_directories(flume_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
+target_link_libraries(flume_data PUBLIC flume_sim ${HDF5_C_LIBRARIES})
+
+# tools/: the `flume` command and the run driver. The demo scene is compiled in as the default.
+file(READ ${CMAKE_CURRENT_SOURCE_DIR}/data/scenes/demo.toml DEMO_SCENE)
+configure_file(tools/default_scene.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/default_scene.cpp @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS data/scenes/demo.toml)
+file(READ ${CMAKE_CURRENT_SOURCE_DIR}/tools/liggghts/bench_bed.in.template LIGGGHTS_TEMPLATE)
+configure_file(tools/liggghts_template.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/liggghts_template.cpp @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS tools/liggghts/bench_bed.in.template)
+add_library(flume_tools tools/runner.cpp tools/bench_dem.cpp
+  ${CMAKE_CURRENT_BINARY_DIR}/default_scene.cpp ${CMAKE_CURRENT_BINARY_DIR}/liggghts_template.cpp)
+target_include_directories(flume_tools PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(flume_tools PUBLIC flume_data CLI11::CLI11)
+target_compile_definitions(flume_tools PRIVATE FLUME_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+
+add_executable(flume tools/flume.cpp)
+target_link_libraries(flume PRIVATE flume_tools)
+
+enable_testing()
+add_subdirectory(tests)

@@ -1,0 +1,121 @@
+#include "data/checkpoint.hpp"
+
+#include <filesystem>
+
+#include "sim/neighbors.hpp"
+
+namespace flume {
+namespace {
+
+template <class T>
+std::vector<std::int64_t> widen(const std::vector<T>& v) {
+  return std::vector<std::int64_t>(v.begin(), v.end());
+}
+template <class T>
+std::vector<T> narrow(const std::vector<std::int64_t>& v) {
+  return std::vector<T>(v.begin(), v.end());
+}
+
+void write_series(const h5::Group& g, const RunSeries& s) {
+  g.write("barrier_t_s", s.barrier_t_s);
+  g.write("barrier_normal_n", s.barrier_normal_n);
+  g.write("barrier_dynamic_n", s.barrier_dynamic_n);
+  g.write("energy_t_s", s.energy_t_s);
+  g.write("translational_j", s.translational_j);
+  g.write("rotational_j", s.rotational_j);
+  g.write("potential_j", s.potential_j);
+  g.write("elastic_j", s.elastic_j);
+  g.write("grains", s.grains);
+}
+
+void read_series(const h5::Group& g, RunSeries& s) {
+  s.barrier_t_s = g.read_doubles("barrier_t_s");
+  s.barrier_normal_n = g.read_doubles("barrier_normal_n");
+  s.barrier_dynamic_n = g.read_doubles("barrier_dynamic_n");
+  s.energy_t_s = g.read_doubles("energy_t_s");
+  s.translational_j = g.read_doubles("translational_j");
+  s.rotational_j = g.read_doubles("rotational_j");
+  s.potential_j = g.read_doubles("potential_j");
+  s.elastic_j = g.read_doubles("elastic_j");
+  s.grains = g.read_doubles("grains");
+}
+
+}  // namespace
+
+void save_checkpoint(const std::string& path, const Model& model, const State& s, const RunSeries& series) {
+  const std::string tmp = path + ".tmp";
+  {
+    h5::File f = h5::File::create(tmp);
+    h5::Group& r = f.root();
+    r.write_text("scene_text", model.scene_text);
+    r.attr("step", s.step);
+    r.attr("t_s", s.t_s);
+    r.attr("t_at_build_s", s.t_at_build_s);
+    r.attr("rebuilds", s.rebuilds);
+    r.attr("removed", s.removed);
+    h5::Group g = r.group("grains");
+    g.write("x_m", s.x_m);
+    g.write("v_m_s", s.v_m_s);
+    g.write("w_rad_s", s.w_rad_s);
+    g.write("f_n", s.f_n);
+    g.write("torque_nm", s.torque_nm);
+    g.write("r_m", s.r_m);
+    g.write("inv_mass_kg", s.inv_mass_kg);
+    g.write("inv_inertia_kg_m2", s.inv_inertia_kg_m2);
+    g.write("id", s.id);
+    g.write("x_at_build_m", s.x_at_build_m);
+    h5::Group p = r.group("pairs");
+    p.write("i", widen(s.pairs.i));
+    p.write("j", widen(s.pairs.j));
+    p.write("image_x", widen(s.pairs.image_x));
+    p.write("image_y", widen(s.pairs.image_y));
+    p.write("shear_m", s.pairs.shear);
+    h5::Group w = r.group("wall_pairs");
+    w.write("p", widen(s.wall_pairs.p));
+    w.write("wall", widen(s.wall_pairs.wall));
+    w.write("shear_m", s.wall_pairs.shear);
+    write_series(r.group("series"), series);
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) throw h5::H5Error(path + ": cannot move the checkpoint into place: " + ec.message());
+}
+
+void load_checkpoint(const std::string& path, const Model& model, State& s, RunSeries& series) {
+  h5::File f = h5::File::open(path, false);
+  h5::Group& r = f.root();
+  if (r.read_text("scene_text") != model.scene_text)
+    throw h5::H5Error(path + ": the checkpoint was made from another scene; refusing to resume");
+  s = State();
+  s.step = r.attr_int("step");
+  s.t_s = r.attr_double("t_s");
+  s.t_at_build_s = r.attr_double("t_at_build_s");
+  s.rebuilds = r.attr_int("rebuilds");
+  s.removed = r.attr_int("removed");
+  h5::Group g = r.open_group("grains");
+  s.x_m = g.read_vec3("x_m");
+  s.v_m_s = g.read_vec3("v_m_s");
+  s.w_rad_s = g.read_vec3("w_rad_s");
+  s.f_n = g.read_vec3("f_n");
+  s.torque_nm = g.read_vec3("torque_nm");
+  s.r_m = g.read_doubles("r_m");
+  s.inv_mass_kg = g.read_doubles("inv_mass_kg");
+  s.inv_inertia_kg_m2 = g.read_doubles("inv_inertia_kg_m2");
+  s.id = g.read_uint32("id");
+  s.x_at_build_m = g.read_vec3("x_at_build_m");
+  h5::Group p = r.open_group("pairs");
+  s.pairs.i = narrow<Index>(p.read_int64("i"));
+  s.pairs.j = narrow<Index>(p.read_int64("j"));
+  s.pairs.image_x = narrow<std::int8_t>(p.read_int64("image_x"));
+  s.pairs.image_y = narrow<std::int8_t>(p.read_int64("image_y"));
+  s.pairs.shear = p.read_vec3("shear_m");
+  h5::Group w = r.open_group("wall_pairs");
+  s.wall_pairs.p = narrow<Index>(w.read_int64("p"));
+  s.wall_pairs.wall = narrow<std::int16_t>(w.read_int64("wall"));
+  s.wall_pairs.shear = w.read_vec3("shear_m");
+  index_contact_lists(s);
+  s.loads.force_n.assign(model.walls.size(), Vec3::Zero());
+  read_series(r.open_group("series"), series);
+}
+
+}  // namespace flume

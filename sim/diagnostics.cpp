@@ -1,0 +1,87 @@
+#include "sim/diagnostics.hpp"
+
+#include <cmath>
+#include <cstring>
+#include <sstream>
+
+#include "sim/neighbors.hpp"
+#include "sim/walls.hpp"
+
+namespace flume {
+
+Energy energy(const Model& model, const State& s) {
+  Energy e;
+  for (std::size_t p = 0; p < s.size(); ++p) {
+    const double m = s.mass_kg(Index(p));
+    e.translational_j += 0.5 * m * s.v_m_s[p].squaredNorm();
+    e.rotational_j += 0.5 / s.inv_inertia_kg_m2[p] * s.w_rad_s[p].squaredNorm();
+    e.potential_j -= m * model.gravity_m_s2.dot(s.x_m[p]);
+  }
+  const PairList& L = s.pairs;
+  const Vec3 box(model.periodic.x_len_m, model.periodic.y_len_m, 0.0);
+  for (std::size_t k = 0; k < L.size(); ++k) {
+    Vec3 xj = s.x_m[L.j[k]];
+    xj.x() += L.image_x[k] * box.x();
+    xj.y() += L.image_y[k] * box.y();
+    const double overlap = s.r_m[L.i[k]] + s.r_m[L.j[k]] - (s.x_m[L.i[k]] - xj).norm();
+    if (overlap > 0) e.elastic_j += 0.5 * model.grain_grain.kn_n_per_m * overlap * overlap;
+    e.elastic_j += 0.5 * model.grain_grain.kt_n_per_m * L.shear[k].squaredNorm();
+  }
+  const WallPairList& W = s.wall_pairs;
+  for (std::size_t k = 0; k < W.size(); ++k) {
+    const Wall& w = model.walls[W.wall[k]];
+    Vec3 lo, hi, n;
+    double overlap;
+    wall_box_at(w, s.t_s, lo, hi);
+    if (w.active(s.t_s) && sphere_box_contact(s.x_m[W.p[k]], s.r_m[W.p[k]], lo, hi, n, overlap))
+      e.elastic_j += 0.5 * model.grain_wall.kn_n_per_m * overlap * overlap;
+    e.elastic_j += 0.5 * model.grain_wall.kt_n_per_m * W.shear[k].squaredNorm();
+  }
+  return e;
+}
+
+std::string divergence(const Model& model, const State& s) {
+  // No granular flow in a lab flume comes near 100 m/s; a grain this fast is a blown-up step.
+  constexpr double runaway_speed_m_s = 100.0;
+  for (std::size_t p = 0; p < s.size(); ++p) {
+    std::ostringstream os;
+    os << "grain " << s.id[p] << " at t = " << s.t_s << " s: ";
+    if (!s.x_m[p].allFinite() || !s.v_m_s[p].allFinite() || !s.w_rad_s[p].allFinite())
+      return os.str() + "position or velocity is not a number";
+    const double speed = s.v_m_s[p].norm();
+    if (speed > runaway_speed_m_s) {
+      os << "runaway speed " << speed << " m/s (energy is growing; is the time step too large?)";
+      return os.str();
+    }
+    // A centre that lies deeper than its radius inside a solid wall has gone through it.
+    for (const Wall& w : model.walls) {
+      if (!w.active(s.t_s) || w.role == WallRole::Gate) continue;
+      Vec3 lo, hi;
+      wall_box_at(w, s.t_s, lo, hi);
+      const Vec3 inner_lo = lo.array() + s.r_m[p], inner_hi = hi.array() - s.r_m[p];
+      if ((inner_lo.array() < inner_hi.array()).all() && (s.x_m[p].array() > inner_lo.array()).all() &&
+          (s.x_m[p].array() < inner_hi.array()).all()) {
+        os << "went through the wall '" << w.name << "'";
+        return os.str();
+      }
+    }
+  }
+  return "";
+}
+
+std::uint64_t state_hash(const State& s) {
+  std::uint64_t h = 1469598103934665603ull;  // FNV-1a over the raw bits
+  auto mix = [&](const void* data, std::size_t bytes) {
+    const unsigned char* c = static_cast<const unsigned char*>(data);
+    for (std::size_t b = 0; b < bytes; ++b) h = (h ^ c[b]) * 1099511628211ull;
+  };
+  for (std::size_t p = 0; p < s.size(); ++p) {
+    mix(&s.id[p], sizeof(GrainId));
+    mix(s.x_m[p].data(), 3 * sizeof(double));
+    mix(s.v_m_s[p].data(), 3 * sizeof(double));
+    mix(s.w_rad_s[p].data(), 3 * sizeof(double));
+  }
+  return h;
+}
+
+}  // namespace flume

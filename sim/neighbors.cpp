@@ -1,0 +1,299 @@
+#include "sim/neighbors.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "sim/walls.hpp"
+
+namespace flume {
+namespace {
+
+double max_wall_travel(const Model& model, double t0, double t1) {
+  double travel = 0;
+  for (const auto& w : model.walls) travel = std::max(travel, (w.offset_m(t1) - w.offset_m(t0)).norm());
+  return travel;
+}
+
+// Old tangential histories, keyed by stable id so they survive re-sorting.
+// Each entry is stored under the smaller id; shear is oriented from that grain's side.
+struct HistoryIndex {
+  std::vector<std::int32_t> start;          // (max id + 2)
+  std::vector<std::uint32_t> partner;       // other grain id, or wall index
+  std::vector<Vec3> shear;
+
+  template <class KeyFn>
+  void build(std::size_t max_id, std::size_t count, KeyFn key) {
+    start.assign(max_id + 2, 0);
+    for (std::size_t k = 0; k < count; ++k) {
+      std::uint32_t owner;
+      std::uint32_t other;
+      Vec3 s;
+      if (key(k, owner, other, s)) ++start[owner + 1];
+    }
+    for (std::size_t a = 1; a < start.size(); ++a) start[a] += start[a - 1];
+    partner.resize(start.back());
+    shear.resize(start.back());
+    std::vector<std::int32_t> fill(start.begin(), start.end() - 1);
+    for (std::size_t k = 0; k < count; ++k) {
+      std::uint32_t owner, other;
+      Vec3 s;
+      if (key(k, owner, other, s)) {
+        partner[fill[owner]] = other;
+        shear[fill[owner]] = s;
+        ++fill[owner];
+      }
+    }
+  }
+  bool find(std::uint32_t owner, std::uint32_t other, Vec3& out) const {
+    if (owner + 1 >= start.size()) return false;
+    for (std::int32_t e = start[owner]; e < start[owner + 1]; ++e)
+      if (partner[e] == other) {
+        out = shear[e];
+        return true;
+      }
+    return false;
+  }
+};
+
+template <class T>
+void permute(std::vector<T>& v, const std::vector<Index>& order) {
+  std::vector<T> out(order.size());
+  for (std::size_t k = 0; k < order.size(); ++k) out[k] = v[order[k]];
+  v.swap(out);
+}
+
+struct Grid {
+  Vec3 lo;
+  Vec3 cell;        // cell edge per axis [m]
+  int n[3];
+  bool wrap[3];
+  double len[3];    // periodic lengths
+  int cell_of(const Vec3& x, int axis) const {
+    int c = int(std::floor((x[axis] - lo[axis]) / cell[axis]));
+    return std::clamp(c, 0, n[axis] - 1);
+  }
+  std::int64_t index(int cx, int cy, int cz) const { return (std::int64_t(cx) * n[1] + cy) * n[2] + cz; }
+};
+
+Grid make_grid(const Model& model, const State& s) {
+  const std::size_t np = s.size();
+  const double cutoff = 2.0 * model.r_max_m + model.skin_m;
+  Vec3 lo = Vec3::Constant(1e300), hi = Vec3::Constant(-1e300);
+  for (std::size_t p = 0; p < np; ++p) {
+    lo = lo.cwiseMin(s.x_m[p]);
+    hi = hi.cwiseMax(s.x_m[p]);
+  }
+  if (np == 0) lo = hi = Vec3::Zero();
+  Grid g;
+  const bool periodic[3] = {model.periodic.x, model.periodic.y, false};
+  const double plo[3] = {model.periodic.x_lo_m, model.periodic.y_lo_m, 0};
+  const double plen[3] = {model.periodic.x_len_m, model.periodic.y_len_m, 0};
+  for (int a = 0; a < 3; ++a) {
+    g.wrap[a] = periodic[a];
+    g.len[a] = plen[a];
+    if (periodic[a]) {
+      g.n[a] = std::max(1, int(std::floor(plen[a] / cutoff)));
+      g.lo[a] = plo[a];
+      g.cell[a] = plen[a] / g.n[a];
+      // Fewer than 3 cells would visit one neighbour cell twice; the model rejects such boxes.
+    } else {
+      g.lo[a] = lo[a];
+      g.n[a] = std::max(1, int(std::floor((hi[a] - lo[a]) / cutoff)) + 1);
+      g.cell[a] = cutoff;
+    }
+  }
+  return g;
+}
+
+}  // namespace
+
+void index_contact_lists(State& s) {
+  const std::size_t n = s.size();
+  PairList& L = s.pairs;
+  L.force.assign(L.size(), Vec3::Zero());
+  L.n_cross_ft.assign(L.size(), Vec3::Zero());
+  L.half_overlap.assign(L.size(), 0.0);
+  L.incident_start.assign(n + 1, 0);
+  for (std::size_t k = 0; k < L.size(); ++k) ++L.incident_start[L.i[k] + 1], ++L.incident_start[L.j[k] + 1];
+  for (std::size_t p = 0; p < n; ++p) L.incident_start[p + 1] += L.incident_start[p];
+  L.incident.resize(L.incident_start[n]);
+  std::vector<std::int32_t> fill(L.incident_start.begin(), L.incident_start.end() - 1);
+  for (std::size_t k = 0; k < L.size(); ++k) {
+    L.incident[fill[L.i[k]]++] = std::uint32_t(k << 1);
+    L.incident[fill[L.j[k]]++] = std::uint32_t((k << 1) | 1u);
+  }
+  WallPairList& W = s.wall_pairs;
+  W.force.assign(W.size(), Vec3::Zero());
+  W.torque.assign(W.size(), Vec3::Zero());
+  W.start.assign(n + 1, 0);
+  for (std::size_t k = 0; k < W.size(); ++k) ++W.start[W.p[k] + 1];
+  for (std::size_t p = 0; p < n; ++p) W.start[p + 1] += W.start[p];
+}
+
+bool needs_rebuild(const Model& model, const State& s) {
+  if (s.pairs.incident_start.size() != s.size() + 1) return true;
+  double d2 = 0;
+  const std::size_t n = s.size();
+#pragma omp parallel for schedule(static) reduction(max : d2)
+  for (std::size_t p = 0; p < n; ++p) d2 = std::max(d2, (s.x_m[p] - s.x_at_build_m[p]).squaredNorm());
+  const double d = std::sqrt(d2);
+  return 2.0 * d > model.skin_m || d + max_wall_travel(model, s.t_at_build_s, s.t_s) > model.skin_m;
+}
+
+void rebuild_neighbors(const Model& model, State& s) {
+  // 1. Wrap periodic coordinates back into the box.
+  for (std::size_t p = 0; p < s.size(); ++p) {
+    if (model.periodic.x) {
+      double& x = s.x_m[p].x();
+      x -= model.periodic.x_len_m * std::floor((x - model.periodic.x_lo_m) / model.periodic.x_len_m);
+    }
+    if (model.periodic.y) {
+      double& y = s.x_m[p].y();
+      y -= model.periodic.y_len_m * std::floor((y - model.periodic.y_lo_m) / model.periodic.y_len_m);
+    }
+  }
+
+  // 2. Remember the touching contacts' history by stable id.
+  GrainId max_id = 0;
+  for (GrainId id : s.id) max_id = std::max(max_id, id);
+  HistoryIndex pair_hist, wall_hist;
+  {
+    const PairList& L = s.pairs;
+    pair_hist.build(max_id, L.size(), [&](std::size_t k, std::uint32_t& owner, std::uint32_t& other, Vec3& sh) {
+      if (L.shear[k].isZero(0.0)) return false;
+      GrainId a = s.id[L.i[k]], b = s.id[L.j[k]];
+      owner = std::min(a, b);
+      other = std::max(a, b);
+      sh = (a < b) ? L.shear[k] : Vec3(-L.shear[k]);
+      return true;
+    });
+    const WallPairList& W = s.wall_pairs;
+    wall_hist.build(max_id, W.size(), [&](std::size_t k, std::uint32_t& owner, std::uint32_t& other, Vec3& sh) {
+      if (W.shear[k].isZero(0.0)) return false;
+      owner = s.id[W.p[k]];
+      other = std::uint32_t(W.wall[k]);
+      sh = W.shear[k];
+      return true;
+    });
+  }
+
+  // 3. Drop grains that left through the outlet.
+  {
+    std::vector<Index> keep;
+    keep.reserve(s.size());
+    for (std::size_t p = 0; p < s.size(); ++p)
+      if (s.x_m[p].x() <= model.outlet_x_m) keep.push_back(Index(p));
+    if (keep.size() != s.size()) {
+      s.removed += std::int64_t(s.size() - keep.size());
+      permute(s.x_m, keep), permute(s.v_m_s, keep), permute(s.w_rad_s, keep), permute(s.f_n, keep);
+      permute(s.torque_nm, keep), permute(s.r_m, keep), permute(s.inv_mass_kg, keep);
+      permute(s.inv_inertia_kg_m2, keep), permute(s.id, keep);
+    }
+  }
+  const std::size_t n = s.size();
+
+  // 4. Sort grains by cell (counting sort), so that neighbours sit close in memory.
+  Grid g = make_grid(model, s);
+  std::vector<std::int64_t> cell_of(n);
+  const std::int64_t ncells = std::int64_t(g.n[0]) * g.n[1] * g.n[2];
+  std::vector<std::int32_t> cell_start(ncells + 1, 0);
+  for (std::size_t p = 0; p < n; ++p) {
+    cell_of[p] = g.index(g.cell_of(s.x_m[p], 0), g.cell_of(s.x_m[p], 1), g.cell_of(s.x_m[p], 2));
+    ++cell_start[cell_of[p] + 1];
+  }
+  for (std::int64_t c = 0; c < ncells; ++c) cell_start[c + 1] += cell_start[c];
+  {
+    std::vector<Index> order(n);
+    std::vector<std::int32_t> fill(cell_start.begin(), cell_start.end() - 1);
+    for (std::size_t p = 0; p < n; ++p) order[fill[cell_of[p]]++] = Index(p);
+    permute(s.x_m, order), permute(s.v_m_s, order), permute(s.w_rad_s, order), permute(s.f_n, order);
+    permute(s.torque_nm, order), permute(s.r_m, order), permute(s.inv_mass_kg, order);
+    permute(s.inv_inertia_kg_m2, order), permute(s.id, order);
+  }
+
+  // 5. Grain pairs: each thread scans a contiguous range of grains; the per-thread lists are
+  //    joined in order, so the list is the same whatever the thread count.
+  const double skin = model.skin_m;
+  const int nthreads = omp_get_max_threads();
+  struct Part {
+    std::vector<Index> i, j;
+    std::vector<std::int8_t> ix, iy;
+    std::vector<Vec3> shear;
+  };
+  std::vector<Part> parts(nthreads);
+#pragma omp parallel num_threads(nthreads)
+  {
+    Part& part = parts[omp_get_thread_num()];
+#pragma omp for schedule(static)
+    for (std::size_t pi = 0; pi < n; ++pi) {
+      const Index i = Index(pi);
+      const Vec3& xi = s.x_m[i];
+      const int c[3] = {g.cell_of(xi, 0), g.cell_of(xi, 1), g.cell_of(xi, 2)};
+      for (int dx = -1; dx <= 1; ++dx)
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dz = -1; dz <= 1; ++dz) {
+            int cc[3] = {c[0] + dx, c[1] + dy, c[2] + dz};
+            int img[3] = {0, 0, 0};
+            bool skip = false;
+            for (int a = 0; a < 3; ++a) {
+              if (cc[a] < 0 || cc[a] >= g.n[a]) {
+                if (!g.wrap[a]) { skip = true; break; }
+                img[a] = cc[a] < 0 ? -1 : 1;
+                cc[a] -= img[a] * g.n[a];
+              }
+            }
+            if (skip) continue;
+            const Vec3 shift(img[0] * g.len[0], img[1] * g.len[1], 0.0);
+            const std::int64_t cell = g.index(cc[0], cc[1], cc[2]);
+            for (std::int32_t jj = cell_start[cell]; jj < cell_start[cell + 1]; ++jj) {
+              if (jj <= i) continue;
+              const double reach = s.r_m[i] + s.r_m[jj] + skin;
+              if ((xi - (s.x_m[jj] + shift)).squaredNorm() >= reach * reach) continue;
+              Vec3 sh = Vec3::Zero();
+              const GrainId a = s.id[i], b = s.id[jj];
+              if (pair_hist.find(std::min(a, b), std::max(a, b), sh) && a > b) sh = -sh;
+              part.i.push_back(i);
+              part.j.push_back(Index(jj));
+              part.ix.push_back(std::int8_t(img[0]));
+              part.iy.push_back(std::int8_t(img[1]));
+              part.shear.push_back(sh);
+            }
+          }
+    }
+  }
+  PairList& L = s.pairs;
+  L.i.clear(), L.j.clear(), L.image_x.clear(), L.image_y.clear(), L.shear.clear();
+  for (auto& part : parts) {
+    L.i.insert(L.i.end(), part.i.begin(), part.i.end());
+    L.j.insert(L.j.end(), part.j.begin(), part.j.end());
+    L.image_x.insert(L.image_x.end(), part.ix.begin(), part.ix.end());
+    L.image_y.insert(L.image_y.end(), part.iy.begin(), part.iy.end());
+    L.shear.insert(L.shear.end(), part.shear.begin(), part.shear.end());
+  }
+  // 6. Grain-wall pairs within the skin.
+  std::vector<Vec3> wlo(model.walls.size()), whi(model.walls.size());
+  for (std::size_t w = 0; w < model.walls.size(); ++w) wall_box_at(model.walls[w], s.t_s, wlo[w], whi[w]);
+  WallPairList& WL = s.wall_pairs;
+  WL.p.clear(), WL.wall.clear(), WL.shear.clear();
+  for (std::size_t p = 0; p < n; ++p) {
+    for (std::size_t w = 0; w < model.walls.size(); ++w) {
+      if (!model.walls[w].active(s.t_s)) continue;
+      const double reach = s.r_m[p] + skin;
+      if (box_distance_squared(s.x_m[p], wlo[w], whi[w]) >= reach * reach) continue;
+      Vec3 sh = Vec3::Zero();
+      wall_hist.find(s.id[p], std::uint32_t(w), sh);
+      WL.p.push_back(Index(p));
+      WL.wall.push_back(std::int16_t(w));
+      WL.shear.push_back(sh);
+    }
+  }
+  index_contact_lists(s);
+
+  s.x_at_build_m = s.x_m;
+  s.t_at_build_s = s.t_s;
+  ++s.rebuilds;
+}
+
+}  // namespace flume

@@ -1,0 +1,34 @@
+#include "sim/state.hpp"
+
+#include <numbers>
+#include <stdexcept>
+
+namespace flume {
+
+State make_state(const Model& model, const std::vector<Vec3>& x_m, const std::vector<double>& r_m) {
+  if (x_m.size() != r_m.size()) throw std::invalid_argument("make_state: positions and radii differ in count");
+  State s;
+  const std::size_t n = x_m.size();
+  s.x_m = x_m;
+  s.r_m = r_m;
+  s.v_m_s.assign(n, Vec3::Zero());
+  s.w_rad_s.assign(n, Vec3::Zero());
+  s.f_n.assign(n, Vec3::Zero());
+  s.torque_nm.assign(n, Vec3::Zero());
+  s.inv_mass_kg.resize(n);
+  s.inv_inertia_kg_m2.resize(n);
+  s.id.resize(n);
+  for (std::size_t p = 0; p < n; ++p) {
+    const double r = r_m[p];
+    const double m = model.density_kg_m3 * 4.0 / 3.0 * std::numbers::pi * r * r * r;
+    s.inv_mass_kg[p] = 1.0 / m;
+    s.inv_inertia_kg_m2[p] = 1.0 / (0.4 * m * r * r);  // solid sphere
+    s.id[p] = GrainId(p);
+  }
+  s.step = 0;
+  s.t_s = model.t_start_s();
+  s.loads.force_n.assign(model.walls.size(), Vec3::Zero());
+  return s;
+}
+
+}  // namespace flume

@@ -1,0 +1,15 @@
+# One test executable per module area; Catch2 2.x from Debian.
+add_library(flume_test_main OBJECT main.cpp)
+target_link_libraries(flume_test_main PUBLIC Catch2::Catch2)
+
+function(flume_test name)
+  add_executable(${name} ${ARGN} $<TARGET_OBJECTS:flume_test_main>)
+  target_link_libraries(${name} PRIVATE flume_tools Catch2::Catch2)
+  target_compile_definitions(${name} PRIVATE FLUME_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_test(NAME ${name} COMMAND ${name})
+endfunction()
+
+flume_test(test_contact test_contact.cpp)
+flume_test(test_incline test_incline.cpp)
+flume_test(test_energy test_energy.cpp)
+flume_test(test_walls test_walls.cpp)

@@ -1,0 +1,62 @@
+#pragma once
+// Helpers shared by the tests: small hand-built models for single-contact experiments.
+#include <cmath>
+#include <numbers>
+
+#include "sim/diagnostics.hpp"
+#include "sim/model.hpp"
+#include "sim/state.hpp"
+#include "sim/step.hpp"
+
+namespace flume::test {
+
+constexpr double rho = 2650.0;
+
+inline double sphere_mass(double r) { return rho * 4.0 / 3.0 * std::numbers::pi * r * r * r; }
+
+// A model with no walls and no gravity; the same law for grain-grain and grain-wall contacts,
+// damping from restitution e, and dt = shortest contact / steps_per_contact.
+inline Model bare_model(double kn, double e, double mu, double r_min, double r_max, double steps_per_contact) {
+  ContactSpec c;
+  c.kn_n_per_m = kn;
+  c.kt_over_kn = 2.0 / 7.0;
+  c.damping = DampingMode::Restitution;
+  c.restitution = e;
+  c.friction_particle = c.friction_wall = mu;
+  Model m;
+  m.source = "test";
+  m.grain_grain = make_law(c, false);
+  m.grain_wall = make_law(c, true);
+  m.density_kg_m3 = rho;
+  m.r_min_m = r_min;
+  m.r_max_m = r_max;
+  m.skin_m = 0.2 * r_max;
+  const double zeta = 0.5 * m.grain_grain.two_zeta;
+  m.contact_duration_min_s = clamped_contact_duration_s(kn, 0.5 * sphere_mass(r_min), zeta);
+  m.dt_s = m.contact_duration_min_s / steps_per_contact;
+  return m;
+}
+
+inline Wall box_wall(const char* name, WallRole role, Vec3 lo, Vec3 hi) {
+  Wall w;
+  w.name = name;
+  w.role = role;
+  w.lo = lo;
+  w.hi = hi;
+  return w;
+}
+
+inline State state_of(const Model& m, std::vector<Vec3> x, std::vector<double> r, std::vector<Vec3> v = {}) {
+  State s = make_state(m, x, r);
+  for (std::size_t p = 0; p < v.size(); ++p) s.v_m_s[p] = v[p];
+  return s;
+}
+
+// Index of the grain with stable id `id` (grains are re-sorted at neighbour rebuilds).
+inline Index find_grain(const State& s, GrainId id) {
+  for (std::size_t p = 0; p < s.size(); ++p)
+    if (s.id[p] == id) return Index(p);
+  return -1;
+}
+
+}  // namespace flume::test

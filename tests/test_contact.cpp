@@ -1,0 +1,120 @@
+// Single normal impacts against the analytic solution of the clamped linear spring-dashpot:
+// the measured restitution must match e within 1 %, the contact duration the analytic value
+// within 2 %, for grain-grain and grain-wall impacts.
+#include <catch2/catch.hpp>
+
+#include "support.hpp"
+
+using namespace flume;
+using namespace flume::test;
+
+namespace {
+
+struct Impact {
+  double restitution, duration_s;
+};
+
+// Runs until the contact has ended; returns the measured rebound ratio and the contact time.
+Impact run_impact(const Model& m, State& s, Index a, int b_or_wall, double v_in) {
+  initialize(m, s);
+  int touching_steps = 0;
+  bool touched = false;
+  for (int it = 0; it < 200000; ++it) {
+    step(m, s);
+    const bool touching = !s.pairs.force.empty() && s.pairs.force[0].squaredNorm() > 0
+                              ? true
+                              : (!s.wall_pairs.force.empty() && s.wall_pairs.force[0].squaredNorm() > 0);
+    if (touching) touched = true, ++touching_steps;
+    if (touched && !touching) break;
+  }
+  (void)a, (void)b_or_wall;
+  const Index g0 = find_grain(s, 0);
+  double v_out;
+  if (s.size() == 2) v_out = (s.v_m_s[find_grain(s, 1)] - s.v_m_s[g0]).x();  // relative, separating
+  else v_out = s.v_m_s[g0].z();
+  return {v_out / v_in, touching_steps * m.dt_s};
+}
+
+}  // namespace
+
+TEST_CASE("grain-grain normal impact: restitution and contact duration", "[contact]") {
+  const double e = GENERATE(0.3, 0.5, 0.9);
+  const double r = 0.005, kn = 1e5, v0 = 0.5;
+  Model m = bare_model(kn, e, 0.5, r, r, 200);
+  State s = state_of(m, {Vec3(0, 0, 0), Vec3(2 * r + 1e-4, 0, 0)}, {r, r}, {Vec3(v0, 0, 0), Vec3(-v0, 0, 0)});
+  Impact got = run_impact(m, s, 0, 1, 2 * v0);
+  const double m_eff = 0.5 * sphere_mass(r);
+  const double t_c = clamped_contact_duration_s(kn, m_eff, zeta_for_restitution(e));
+  INFO("e = " << e << ", measured " << got.restitution << "; t_c analytic " << t_c << " s, measured "
+              << got.duration_s << " s");
+  CHECK(std::abs(got.restitution - e) / e < 0.01);
+  CHECK(std::abs(got.duration_s - t_c) / t_c < 0.02);
+}
+
+TEST_CASE("grain-wall normal impact: restitution and contact duration", "[contact]") {
+  const double e = GENERATE(0.3, 0.5, 0.9);
+  const double r = 0.005, kn = 1e5, v0 = 0.8;
+  Model m = bare_model(kn, e, 0.5, r, r, 200);
+  m.walls.push_back(box_wall("base", WallRole::Base, Vec3(-1, -1, -1), Vec3(1, 1, 0)));
+  State s = state_of(m, {Vec3(0, 0, r + 1e-4)}, {r}, {Vec3(0, 0, -v0)});
+  Impact got = run_impact(m, s, 0, -1, v0);
+  const double t_c = clamped_contact_duration_s(kn, sphere_mass(r), zeta_for_restitution(e));
+  INFO("e = " << e << ", measured " << got.restitution << "; t_c analytic " << t_c << " s, measured "
+              << got.duration_s << " s");
+  CHECK(std::abs(got.restitution - e) / e < 0.01);
+  CHECK(std::abs(got.duration_s - t_c) / t_c < 0.02);
+}
+
+TEST_CASE("restitution holds for unequal grains when damping follows from e", "[contact]") {
+  // The dashpot scales with sqrt(m_eff), so a 9 mm grain hitting an 11 mm one still gives e.
+  const double e = 0.5, kn = 1e6, v0 = 1.0;
+  Model m = bare_model(kn, e, 0.5, 0.0045, 0.0055, 200);
+  State s = state_of(m, {Vec3(0, 0, 0), Vec3(0.0101, 0, 0)}, {0.0045, 0.0055}, {Vec3(v0, 0, 0), Vec3(0, 0, 0)});
+  Impact got = run_impact(m, s, 0, 1, v0);
+  CHECK(std::abs(got.restitution - e) / e < 0.01);
+}
+
+TEST_CASE("the analytic clamped law: restitution inverts, and damping shortens the contact", "[contact]") {
+  for (double e : {0.15, 0.3, 0.5, 0.7, 0.9, 1.0}) CHECK(clamped_restitution(zeta_for_restitution(e)) == Approx(e).epsilon(1e-9));
+  CHECK_THROWS(zeta_for_restitution(0.1));
+  // Undamped: half a period pi/w0. Damped: the force returns to zero before the overlap does.
+  const double kn = 1e6, m = 1e-3;
+  CHECK(clamped_contact_duration_s(kn, m, 0.0) == Approx(std::numbers::pi / std::sqrt(kn / m)).epsilon(1e-12));
+  CHECK(clamped_contact_duration_s(kn, m, 0.3) < std::numbers::pi / (std::sqrt(kn / m) * std::sqrt(1 - 0.09)));
+}
+
+TEST_CASE("single impacts match LIGGGHTS 3.8 with its own gamma and time step", "[contact][liggghts]") {
+  // Reference values measured with LIGGGHTS 3.8.0 (Debian liggghts; hooke/stiffness, tangential
+  // history, limitForce on, tangential_damping off), head-on impacts of 5 mm grains, rho 2650,
+  // kn 1e8 N/m, gamma from the textbook e = 0.5 formula, dt 1e-7 s: see tools/liggghts/README.md.
+  // The clamp and the finite step move e away from 0.5; the same law must land on the same values.
+  // The dashpot sees half-step velocities, so at ~29 steps per contact e depends on the phase at
+  // which the contact starts: the gaps below are LIGGGHTS' own initial ones.
+  const double r = 0.0025, kn = 1e8, dt = 1e-7;
+  const double zeta = -std::log(0.5) / std::sqrt(std::numbers::pi * std::numbers::pi + std::log(0.5) * std::log(0.5));
+  ContactSpec c;
+  c.kn_n_per_m = kn;
+  c.kt_over_kn = 2.0 / 7.0;
+  c.damping = DampingMode::FixedGamma;
+  c.gamma_n_particle_per_s = 2 * zeta * std::sqrt(kn / (0.5 * sphere_mass(r)));
+  c.gamma_n_wall_per_s = 2 * zeta * std::sqrt(kn / sphere_mass(r));
+  c.friction_particle = c.friction_wall = 0.7;
+  Model m = bare_model(kn, 0.5, 0.7, r, r, 20);
+  m.grain_grain = make_law(c, false);
+  m.grain_wall = make_law(c, true);
+  m.dt_s = dt;
+  SECTION("grain-grain") {
+    State s = state_of(m, {Vec3(0.0474, 0.1, 0.05), Vec3(0.0526, 0.1, 0.05)}, {r, r},
+                       {Vec3(0.5, 0, 0), Vec3(-0.5, 0, 0)});
+    const double e = run_impact(m, s, 0, 1, 1.0).restitution;
+    INFO("flume-twin " << e << ", LIGGGHTS 0.534920");
+    CHECK(e == Approx(0.534920).epsilon(1e-5));
+  }
+  SECTION("grain-wall") {
+    m.walls.push_back(box_wall("base", WallRole::Base, Vec3(-1, -1, -1), Vec3(1, 1, 0)));
+    State s = state_of(m, {Vec3(0.15, 0.1, 0.0026)}, {r}, {Vec3(0, 0, -0.5)});
+    const double e = run_impact(m, s, 0, -1, 0.5).restitution;
+    INFO("flume-twin " << e << ", LIGGGHTS 0.539097");
+    CHECK(e == Approx(0.539097).epsilon(1e-5));
+  }
+}

@@ -1,0 +1,63 @@
+// An elastic, frictionless gas (e = 1, mu = 0) in a box, periodic in x and y and closed by
+// elastic walls in z: velocity Verlet must keep the total energy (kinetic + spring) within a
+// relative drift of 1e-4 over 1e5 steps. The error comes from the kink of the force at first
+// touch (O(dt^2) per collision), so the step is 1/100 of a contact here, and a second run at
+// twice the step checks that the error falls with dt^2, as a second-order integrator's must.
+#include <catch2/catch.hpp>
+
+#include "sim/fill.hpp"
+#include "support.hpp"
+
+using namespace flume;
+using namespace flume::test;
+
+namespace {
+
+struct GasRun {
+  double worst_error;
+  std::int64_t contacts;
+};
+
+GasRun run_gas(double steps_per_contact) {
+  const double r = 0.005, kn = 1e5, L = 0.1;
+  Model m = bare_model(kn, 1.0, 0.0, r, r, steps_per_contact);
+  m.periodic = {true, true, 0.0, L, 0.0, L};
+  m.walls.push_back(box_wall("floor", WallRole::Base, Vec3(-1, -1, -1), Vec3(1, 1, 0)));
+  m.walls.push_back(box_wall("lid", WallRole::Base, Vec3(-1, -1, L), Vec3(1, 1, L + 1)));
+  // 343 grains on a jittered lattice with random velocities of about 1 m/s.
+  Rng rng(42);
+  std::vector<Vec3> x, v;
+  std::vector<double> rad;
+  for (int a = 0; a < 7; ++a)
+    for (int b = 0; b < 7; ++b)
+      for (int c = 0; c < 7; ++c) {
+        x.push_back(Vec3((a + 0.5) * L / 7 + 0.002 * (rng.uniform() - 0.5), (b + 0.5) * L / 7,
+                         (c + 0.5) * L / 7 + 0.002 * (rng.uniform() - 0.5)));
+        v.push_back(Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5) * 2.0);
+        rad.push_back(r);
+      }
+  State s = state_of(m, x, rad, v);
+  initialize(m, s);
+  const double e0 = energy(m, s).total_j();
+  double worst = 0;
+  std::int64_t contacts = 0;
+  for (int k = 1; k <= 100000; ++k) {
+    step(m, s);
+    if (k % 1000 == 0) {
+      worst = std::max(worst, std::abs(energy(m, s).total_j() - e0) / e0);
+      for (const auto& f : s.pairs.force) contacts += f.squaredNorm() > 0;
+    }
+  }
+  return {worst, contacts};
+}
+
+}  // namespace
+
+TEST_CASE("an elastic frictionless gas conserves energy", "[energy]") {
+  GasRun fine = run_gas(100), coarse = run_gas(50);
+  INFO("max relative energy error over 1e5 steps: " << fine.worst_error << " at dt = t_c/100, "
+       << coarse.worst_error << " at t_c/50; contacts seen " << fine.contacts);
+  CHECK(fine.contacts > 100);  // the gas really collides
+  CHECK(fine.worst_error < 1e-4);
+  CHECK(coarse.worst_error / fine.worst_error > 3.0);  // second order: ~4
+}

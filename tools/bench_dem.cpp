@@ -1,0 +1,249 @@
+#include "tools/bench_dem.hpp"
+
+#include <omp.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <numbers>
+#include <regex>
+#include <sstream>
+
+#include "sim/fill.hpp"
+#include "sim/model.hpp"
+#include "sim/step.hpp"
+
+namespace flume {
+
+const std::string& liggghts_bench_template();
+
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr double kDiameter = 0.005, kDensity = 2650, kKn = 1e8, kFriction = 0.7, kIncline = 26.0;
+constexpr double kDt = 1e-7;  // about 1/29 of the grain-grain contact at kn = 1e8
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// The bench's contact law: kn 1e8, kt = 2/7 kn, e 0.5 through LIGGGHTS' textbook gamma (so both
+// codes get identical dashpots), mu 0.7.
+ContactSpec bench_contact(double kn) {
+  const double m = kDensity * std::numbers::pi / 6 * std::pow(kDiameter, 3);
+  const double le = std::log(0.5), zeta = -le / std::sqrt(std::numbers::pi * std::numbers::pi + le * le);
+  ContactSpec c;
+  c.kn_n_per_m = kn;
+  c.kt_over_kn = 2.0 / 7.0;
+  c.damping = DampingMode::FixedGamma;
+  c.gamma_n_particle_per_s = 2 * zeta * std::sqrt(kn / (0.5 * m));
+  c.gamma_n_wall_per_s = 2 * zeta * std::sqrt(kn / m);
+  c.friction_particle = c.friction_wall = kFriction;
+  return c;
+}
+
+struct Bed {
+  Model model;
+  State state;
+  double box_m;  // periodic length in x and y
+};
+
+// A bed of 5 mm grains on a base, periodic in x and y, about 7 grains deep: a loose jittered
+// lattice dropped and settled under vertical gravity with reduced stiffness (kn 1e5, fast),
+// then handed to the benchmark law (kn 1e8, 26 degree incline) at rest.
+Bed make_bed(int particles) {
+  Bed bed;
+  const double spacing = 1.03 * kDiameter;
+  const int per_side = std::max(4, int(std::floor(0.2 * std::sqrt(particles / 10000.0) / spacing)));
+  bed.box_m = per_side * spacing;
+  Model& m = bed.model;
+  m.source = "bench bed";
+  m.density_kg_m3 = kDensity;
+  m.r_min_m = m.r_max_m = 0.5 * kDiameter;
+  m.skin_m = 0.1 * kDiameter;
+  m.periodic = {true, true, 0.0, bed.box_m, 0.0, bed.box_m};
+  Wall base;
+  base.name = "base";
+  base.lo = Vec3(-1, -1, -1);
+  base.hi = Vec3(bed.box_m + 1, bed.box_m + 1, 0);
+  m.walls.push_back(base);
+  m.grains = {{kDiameter, particles}};
+
+  std::vector<Vec3> x;
+  Rng rng(2024);
+  for (int k = 0; int(x.size()) < particles; ++k) {
+    const int layer = k / (per_side * per_side), in = k % (per_side * per_side);
+    x.emplace_back((in % per_side + 0.5) * spacing + 0.1 * kDiameter * (rng.uniform() - 0.5),
+                   (in / per_side + 0.5) * spacing + 0.1 * kDiameter * (rng.uniform() - 0.5),
+                   (layer + 0.5) * spacing);
+  }
+  // Settle softly.
+  m.grain_grain = make_law(bench_contact(1e5), false);
+  m.grain_wall = make_law(bench_contact(1e5), true);
+  m.dt_s = 4e-6;
+  m.gravity_m_s2 = Vec3(0, 0, -9.81);
+  bed.state = make_state(m, x, std::vector<double>(x.size(), 0.5 * kDiameter));
+  initialize(m, bed.state);
+  for (int k = 0; k < 15000; ++k) step(m, bed.state);
+  // The benchmark law, from rest.
+  const double th = kIncline * std::numbers::pi / 180;
+  m.grain_grain = make_law(bench_contact(kKn), false);
+  m.grain_wall = make_law(bench_contact(kKn), true);
+  m.dt_s = kDt;
+  m.gravity_m_s2 = 9.81 * Vec3(std::sin(th), 0, -std::cos(th));
+  State& s = bed.state;
+  for (auto& v : s.v_m_s) v.setZero();
+  for (auto& w : s.w_rad_s) w.setZero();
+  for (auto& sh : s.pairs.shear) sh.setZero();
+  for (auto& sh : s.wall_pairs.shear) sh.setZero();
+  s.step = 0;
+  s.t_s = 0;
+  s.t_at_build_s = 0;
+  initialize(m, s);
+  return bed;
+}
+
+std::size_t state_bytes(const State& s) {
+  auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
+  const PairList& L = s.pairs;
+  const WallPairList& W = s.wall_pairs;
+  return b(s.x_m) + b(s.v_m_s) + b(s.w_rad_s) + b(s.f_n) + b(s.torque_nm) + b(s.r_m) + b(s.inv_mass_kg) +
+         b(s.inv_inertia_kg_m2) + b(s.id) + b(s.x_at_build_m) + b(L.i) + b(L.j) + b(L.image_x) + b(L.image_y) +
+         b(L.shear) + b(L.force) + b(L.n_cross_ft) + b(L.half_overlap) + b(L.incident_start) + b(L.incident) +
+         b(W.p) + b(W.wall) + b(W.shear) + b(W.force) + b(W.torque) + b(W.start);
+}
+
+struct EngineRun {
+  double seconds;
+  StageTimes stages;
+};
+
+EngineRun time_engine(const Bed& bed, int steps) {
+  State s = bed.state;
+  StageTimes T;
+  const double t0 = omp_get_wtime();
+  for (int k = 0; k < steps; ++k) step(bed.model, s, &T);
+  return {omp_get_wtime() - t0, T};
+}
+
+std::string fill_template(std::string text, const std::vector<std::pair<std::string, std::string>>& values) {
+  for (const auto& [key, value] : values) {
+    const std::string token = "@" + key + "@";
+    for (std::size_t at; (at = text.find(token)) != std::string::npos;) text.replace(at, token.size(), value);
+  }
+  return text;
+}
+
+std::string num(double v) {
+  std::ostringstream os;
+  os.precision(17);
+  os << v;
+  return os.str();
+}
+
+// Writes the bed as a LIGGGHTS data file and input script; returns the loop time in seconds.
+double time_liggghts(const Bed& bed, int steps, int ranks, const fs::path& dir) {
+  const State& s = bed.state;
+  double top = 0;
+  for (const auto& x : s.x_m) top = std::max(top, x.z());
+  const double lz = top + 0.05;
+  {
+    std::ofstream d(dir / "bed.data");
+    d.precision(17);
+    d << "flume-twin bench bed\n\n" << s.size() << " atoms\n2 atom types\n\n"
+      << "0 " << bed.box_m << " xlo xhi\n0 " << bed.box_m << " ylo yhi\n0 " << lz << " zlo zhi\n\nAtoms\n\n";
+    for (std::size_t p = 0; p < s.size(); ++p) {
+      Vec3 x = s.x_m[p];
+      x.x() -= bed.box_m * std::floor(x.x() / bed.box_m);
+      x.y() -= bed.box_m * std::floor(x.y() / bed.box_m);
+      d << p + 1 << " 1 " << 2 * s.r_m[p] << " " << kDensity << " " << x.x() << " " << x.y() << " " << x.z() << "\n";
+    }
+  }
+  const ContactSpec c = bench_contact(kKn);
+  const double th = kIncline * std::numbers::pi / 180;
+  const std::string script = fill_template(
+      liggghts_bench_template(),
+      {{"DATA_FILE", (dir / "bed.data").string()}, {"DT", num(kDt)}, {"STEPS", std::to_string(steps)},
+       {"KN", num(c.kn_n_per_m)}, {"KT", num(c.kt_over_kn * c.kn_n_per_m)},
+       {"GAMMA_N_PP", num(c.gamma_n_particle_per_s)}, {"GAMMA_N_PW", num(c.gamma_n_wall_per_s)},
+       {"FRICTION", num(kFriction)}, {"SKIN", num(0.1 * kDiameter)}, {"LX", num(bed.box_m)},
+       {"LY", num(bed.box_m)}, {"LZ", num(lz)}, {"GX", num(std::sin(th))}, {"GZ", num(-std::cos(th))},
+       {"PROCS_X", std::to_string(ranks)}});
+  std::ofstream(dir / "bench.in") << script;
+  const std::string root = geteuid() == 0 ? "--allow-run-as-root " : "";
+  const std::string cmd = "cd " + dir.string() + " && mpirun " + root + "-np " + std::to_string(ranks) +
+                          " liggghts -in bench.in -log none 2>&1";
+  FILE* pipe = popen(cmd.c_str(), "r");
+  if (!pipe) throw std::runtime_error("cannot start LIGGGHTS (" + cmd + ")");
+  std::string out;
+  std::array<char, 4096> buf;
+  while (fgets(buf.data(), buf.size(), pipe)) out += buf.data();
+  const int rc = pclose(pipe);
+  std::smatch m;
+  static const std::regex loop(R"(Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms)");
+  if (rc != 0 || !std::regex_search(out, m, loop))
+    throw std::runtime_error("LIGGGHTS failed (exit " + std::to_string(rc) + "); its output ends:\n" +
+                             out.substr(out.size() > 2000 ? out.size() - 2000 : 0));
+  if (std::stoll(m[3]) != std::int64_t(s.size()))
+    throw std::runtime_error("LIGGGHTS lost grains during the benchmark");
+  return std::stod(m[1]);
+}
+
+}  // namespace
+
+int bench_dem(const BenchDemOptions& opt) {
+  if (opt.threads > 0) omp_set_num_threads(opt.threads);
+  const int threads = omp_get_max_threads();
+  if (!opt.json) std::cerr << "bench dem: settling a bed of " << opt.particles << " grains...\n";
+  const Bed bed = make_bed(opt.particles);
+  const double ps = double(bed.state.size()) * opt.steps;
+  fs::path dir = fs::temp_directory_path() / ("flume-bench-" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  std::vector<double> ours, theirs;
+  StageTimes stages;
+  for (int r = 0; r < opt.repeats; ++r) {
+    EngineRun e = time_engine(bed, opt.steps);
+    ours.push_back(ps / e.seconds);
+    if (r == 0 || e.seconds <= stages.total_s()) stages = e.stages;
+    if (opt.liggghts) theirs.push_back(ps / time_liggghts(bed, opt.steps, threads, dir));
+    if (!opt.json)
+      std::cerr << "  run " << r + 1 << ": engine " << ours.back() * 1e-6 << " M particle-steps/s"
+                << (opt.liggghts ? ", LIGGGHTS " + std::to_string(theirs.back() * 1e-6) + " M" : "") << "\n";
+  }
+  fs::remove_all(dir);
+  const double engine = median(ours), lig = opt.liggghts ? median(theirs) : 0.0;
+  const double bytes = double(state_bytes(bed.state)) / double(bed.state.size());
+  const double tot = stages.total_s();
+  if (opt.json) {
+    std::printf(
+        "{\"engine_particle_steps_per_s\": %.6g, \"liggghts_particle_steps_per_s\": %.6g, \"ratio\": %.4g, "
+        "\"threads\": %d, \"particles\": %zu, \"steps\": %d, \"repeats\": %d, \"bytes_per_particle\": %.0f, "
+        "\"stage_fraction\": {\"integrate\": %.3f, \"neighbors\": %.3f, \"pair_forces\": %.3f, "
+        "\"wall_forces\": %.3f, \"gather\": %.3f, \"loads\": %.3f}}\n",
+        engine, lig, lig > 0 ? engine / lig : 0.0, threads, bed.state.size(), opt.steps, opt.repeats, bytes,
+        stages.integrate_s / tot, stages.neighbors_s / tot, stages.pair_forces_s / tot, stages.wall_forces_s / tot,
+        stages.gather_s / tot, stages.loads_s / tot);
+  } else {
+    std::printf("particles %zu, steps %d, threads/ranks %d, repeats %d (medians)\n", bed.state.size(), opt.steps,
+                threads, opt.repeats);
+    std::printf("  flume-twin  %8.2f M particle-steps/s\n", engine * 1e-6);
+    if (opt.liggghts)
+      std::printf("  LIGGGHTS    %8.2f M particle-steps/s\n  ratio       %8.2f\n", lig * 1e-6, engine / lig);
+    std::printf("  memory      %8.0f bytes per particle (engine state)\n", bytes);
+    std::printf("  stages: integrate %.1f %%, neighbours %.1f %%, pair forces %.1f %%, wall forces %.1f %%, "
+                "gather %.1f %%, loads %.1f %%\n",
+                100 * stages.integrate_s / tot, 100 * stages.neighbors_s / tot, 100 * stages.pair_forces_s / tot,
+                100 * stages.wall_forces_s / tot, 100 * stages.gather_s / tot, 100 * stages.loads_s / tot);
+  }
+  return 0;
+}
+
+}  // namespace flume

@@ -1,0 +1,19 @@
+#pragma once
+// `flume bench dem`: one settled bed stepped by this engine and by LIGGGHTS, side by side, on
+// the same machine in one run, from the same grain positions and with the same contact law.
+#include <string>
+
+namespace flume {
+
+struct BenchDemOptions {
+  int particles = 10000;
+  int steps = 2000;
+  int threads = 0;          // engine threads (0: OpenMP default); LIGGGHTS gets as many MPI ranks
+  int repeats = 3;          // alternating runs of each code; medians are reported
+  bool liggghts = true;
+  bool json = false;
+};
+
+int bench_dem(const BenchDemOptions& options);
+
+}  // namespace flume

@@ -1,0 +1,146 @@
+#include "tools/runner.hpp"
+
+#include <omp.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <filesystem>
+
+#include "data/checkpoint.hpp"
+#include "data/run_file.hpp"
+#include "sim/diagnostics.hpp"
+#include "sim/fill.hpp"
+#include "sim/step.hpp"
+
+namespace flume {
+namespace {
+
+std::atomic<bool> g_interrupted{false};
+extern "C" void on_signal(int) { g_interrupted = true; }
+
+std::shared_ptr<spdlog::logger> log() {
+  static auto logger = [] {
+    auto l = spdlog::get("flume");
+    if (!l) l = spdlog::stderr_color_mt("flume");
+    l->set_pattern("[%H:%M:%S] %v");
+    return l;
+  }();
+  return logger;
+}
+
+std::int64_t every_steps(double hz, double dt) {
+  return hz > 0 ? std::max<std::int64_t>(1, std::llround(1.0 / (hz * dt))) : 0;
+}
+
+std::string hms(double s) {
+  if (!std::isfinite(s) || s < 0) return "?";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%d:%02d:%02d", int(s / 3600), int(s / 60) % 60, int(s) % 60);
+  return buf;
+}
+
+}  // namespace
+
+std::string checkpoint_path(const std::string& output) { return output + ".ckpt"; }
+
+int run_scene(const Scene& scene, const RunOptions& opt) {
+  if (opt.threads > 0) omp_set_num_threads(opt.threads);
+  const Model model = compile_model(scene);
+  auto L = log();
+  L->info("{}: {} grains, dt = {:.3g} s ({:.1f} steps per shortest contact, stability limit {:.3g} s), {} steps",
+          scene.source, model.grain_count(), model.dt_s, model.contact_duration_min_s / model.dt_s,
+          model.dt_stability_limit_s, model.total_steps());
+  for (std::size_t r = 0; r < model.transverse_blockage.size(); ++r)
+    L->info("baffle row {}: transverse blockage Tb = {:.1f} %", r, 100.0 * model.transverse_blockage[r]);
+
+  State state;
+  RunSeries series;
+  RunWriter writer;
+  const std::string ckpt = checkpoint_path(opt.output);
+  if (opt.resume) {
+    if (!std::filesystem::exists(ckpt))
+      throw h5::H5Error(ckpt + ": no checkpoint to resume from (run without --resume to start afresh)");
+    load_checkpoint(ckpt, model, state, series);
+    writer = RunWriter::resume(opt.output, state.step);
+    L->info("resuming at t = {:.4f} s (step {})", state.t_s, state.step);
+  } else {
+    state = make_initial_state(model);
+    initialize(model, state);
+    writer = RunWriter::create(opt.output, model);
+    writer.snapshot(state);
+  }
+
+  const std::int64_t snap_every = every_steps(model.snapshot_hz, model.dt_s);
+  const std::int64_t energy_every = every_steps(model.energy_hz, model.dt_s);
+  const std::int64_t ckpt_every = std::max<std::int64_t>(1, std::llround(model.checkpoint_every_s / model.dt_s));
+  constexpr std::int64_t health_every = 500;
+
+  g_interrupted = false;
+  auto old_int = std::signal(SIGINT, on_signal);
+  auto old_term = std::signal(SIGTERM, on_signal);
+  const auto t0 = std::chrono::steady_clock::now();
+  auto last_report = t0;
+  const std::int64_t first_step = state.step, total = model.total_steps();
+  RunInfo info{"complete", "", 0.0, omp_get_max_threads()};
+  int code = kOk;
+
+  while (state.step < total) {
+    step(model, state);
+    if (state.t_s >= 0) {
+      series.barrier_t_s.push_back(state.t_s);
+      series.barrier_normal_n.push_back(state.loads.barrier_normal_n);
+      series.barrier_dynamic_n.push_back(state.loads.barrier_dynamic_n);
+    }
+    if (energy_every && state.step % energy_every == 0) {
+      const Energy e = energy(model, state);
+      series.energy_t_s.push_back(state.t_s);
+      series.translational_j.push_back(e.translational_j);
+      series.rotational_j.push_back(e.rotational_j);
+      series.potential_j.push_back(e.potential_j);
+      series.elastic_j.push_back(e.elastic_j);
+      series.grains.push_back(double(state.size()));
+    }
+    if ((snap_every && state.step % snap_every == 0) || state.step == total) writer.snapshot(state);
+    if (state.step % health_every == 0) {
+      const std::string why = divergence(model, state);
+      if (!why.empty()) {
+        L->error("the run diverged: {}", why);
+        info.status = "diverged";
+        info.message = why;
+        writer.snapshot(state);
+        code = kDiverged;
+        break;
+      }
+    }
+    if (state.step % ckpt_every == 0 && state.step < total) save_checkpoint(ckpt, model, state, series);
+    if (g_interrupted || state.step == opt.stop_after_steps) {
+      L->warn("interrupted at t = {:.4f} s; `flume run ... --resume` continues from the last checkpoint", state.t_s);
+      std::signal(SIGINT, old_int);
+      std::signal(SIGTERM, old_term);
+      return kInterrupted;
+    }
+    const auto now = std::chrono::steady_clock::now();
+    if (opt.progress && now - last_report > std::chrono::seconds(3)) {
+      last_report = now;
+      const double wall = std::chrono::duration<double>(now - t0).count();
+      const double rate = double(state.step - first_step) / wall;
+      L->info("t = {:+.3f} s  {:5.1f} %  {} grains  {:.2f} M particle-steps/s  ETA {}", state.t_s,
+              100.0 * double(state.step) / double(total), state.size(), rate * double(state.size()) * 1e-6,
+              hms(double(total - state.step) / rate));
+    }
+  }
+  std::signal(SIGINT, old_int);
+  std::signal(SIGTERM, old_term);
+  info.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  writer.finish(series, info, model);
+  std::filesystem::remove(ckpt);
+  L->info("wrote {} ({}; {:.1f} s wall, {} grains left the domain)", opt.output, info.status, info.wall_s,
+          state.removed);
+  return code;
+}
+
+}  // namespace flume
