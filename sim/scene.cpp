@@ -129,6 +129,9 @@ void require_range(const Reader& r, const std::string& key, double v, double lo,
 
 double grain_mass_kg(double d_m, double rho) { return rho * std::numbers::pi / 6.0 * d_m * d_m * d_m; }
 
+// Grains per diameter are stored as int; refuse what would overflow it (far beyond any run).
+constexpr double kMaxGrains = 1e9;
+
 void read_flume(Reader r, Scene& s) {
   s.flume.length_m = r.number("length_m");
   require_positive(r, "length_m", s.flume.length_m);
@@ -167,6 +170,7 @@ void read_material(Reader r, Scene& s) {
       double c = (*counts)[i];
       if (c < 0 || c != std::floor(c))
         r.fail("counts[" + std::to_string(i) + "]", "must be a non-negative integer");
+      if (c > kMaxGrains) r.fail("counts[" + std::to_string(i) + "]", "is too large (at most 1e9 grains)");
       m.counts.push_back(int(c));
     }
   } else {
@@ -180,17 +184,23 @@ void read_material(Reader r, Scene& s) {
     if (std::abs(sum - 1.0) > 1e-6) r.fail("mass_fractions", "must sum to 1 (got " + std::to_string(sum) + ")");
     if (mass) {
       require_positive(r, "mass_kg", *mass);
-      for (std::size_t i = 0; i < n; ++i)
-        m.counts.push_back(int(std::lround(f[i] * *mass / grain_mass_kg(m.diameters_m[i], m.density_kg_m3))));
+      for (std::size_t i = 0; i < n; ++i) {
+        double c = f[i] * *mass / grain_mass_kg(m.diameters_m[i], m.density_kg_m3);
+        if (c > kMaxGrains) r.fail("mass_kg", "is too large (more than 1e9 grains)");
+        m.counts.push_back(int(std::lround(c)));
+      }
     } else {
       if (*count <= 0) r.fail("count", "must be positive");
+      if (double(*count) > kMaxGrains) r.fail("count", "is too large (at most 1e9 grains)");
       // number fractions follow the mass fractions divided by the grain masses
       double norm = 0;
       for (std::size_t i = 0; i < n; ++i) norm += f[i] / grain_mass_kg(m.diameters_m[i], 1.0);
       int placed = 0;
       for (std::size_t i = 0; i < n; ++i) {
+        // (capped by what is left, so the rounding never leaves a negative remainder)
         int c = (i + 1 == n) ? int(*count) - placed
-                             : int(std::lround(double(*count) * f[i] / grain_mass_kg(m.diameters_m[i], 1.0) / norm));
+                             : std::min(int(*count) - placed,
+                                        int(std::lround(double(*count) * f[i] / grain_mass_kg(m.diameters_m[i], 1.0) / norm)));
         m.counts.push_back(c);
         placed += c;
       }
@@ -198,7 +208,7 @@ void read_material(Reader r, Scene& s) {
   }
   long total = 0;
   for (int c : m.counts) total += c;
-  if (total <= 0) r.fail("counts", "the material has no grains");
+  if (total <= 0) r.fail(counts ? "counts" : "mass_kg", "the material has no grains");
   r.finish();
 }
 
@@ -250,6 +260,7 @@ void read_baffle_row(Reader r, Scene& s, std::size_t index) {
   if (intervals && (slit || bw || offset))
     r.fail("baffles_y_m", "give either 'baffles_y_m' or 'slit_width_m' + 'baffle_width_m' (+ 'offset_m'), not both");
   if (intervals) {
+    if (intervals->empty()) r.fail("baffles_y_m", "needs at least one baffle");
     row.baffles_y_m = *intervals;
   } else if (slit && bw) {
     require_positive(r, "slit_width_m", *slit);
@@ -261,14 +272,22 @@ void read_baffle_row(Reader r, Scene& s, std::size_t index) {
   } else {
     r.fail("baffles_y_m", "is required (or 'slit_width_m' and 'baffle_width_m')");
   }
-  std::sort(row.baffles_y_m.begin(), row.baffles_y_m.end());
+  // Each baffle is checked, and named, in the order given; overlaps once sorted across the channel.
   for (std::size_t i = 0; i < row.baffles_y_m.size(); ++i) {
     auto [a, b] = row.baffles_y_m[i];
     std::string k = "baffles_y_m[" + std::to_string(i) + "]";
     if (!(b > a)) r.fail(k, "must have to > from");
     if (a < -1e-12 || b > W + 1e-12) r.fail(k, "lies outside the channel (0 .. " + std::to_string(W) + " m)");
-    if (i > 0 && a < row.baffles_y_m[i - 1].second) r.fail(k, "overlaps the previous baffle");
   }
+  std::vector<std::size_t> order(row.baffles_y_m.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t i, std::size_t j) { return row.baffles_y_m[i] < row.baffles_y_m[j]; });
+  for (std::size_t k = 1; k < order.size(); ++k)
+    if (row.baffles_y_m[order[k]].first < row.baffles_y_m[order[k - 1]].second)
+      r.fail("baffles_y_m[" + std::to_string(order[k]) + "]",
+             "overlaps baffles_y_m[" + std::to_string(order[k - 1]) + "]");
+  std::sort(row.baffles_y_m.begin(), row.baffles_y_m.end());
   if (row.x_m < 0 || row.x_m + row.length_m > s.flume.length_m)
     r.fail("x_m", "the row lies outside the channel (0 .. " + std::to_string(s.flume.length_m) + " m)");
   (void)index;
@@ -383,6 +402,7 @@ Scene parse_scene(const std::string& text, const std::string& source) {
   }
   {
     Reader r(*table("initial", true), "initial", source);
+    if (!r.has("kind")) r.fail("kind", "is required (\"container\" or \"block\")");
     std::string kind = r.opt_string("kind").value_or("");
     auto& in = s.initial;
     in.settle_s = r.number("settle_s");
@@ -393,6 +413,7 @@ Scene parse_scene(const std::string& text, const std::string& source) {
       in.fill_height_m = r.number_or("fill_height_m", s.gate->height_m - 0.5 * dmax);
       require_positive(r, "fill_height_m", in.fill_height_m);
       if (in.fill_height_m > s.gate->height_m) r.fail("fill_height_m", "lies above the gate");
+      if (in.fill_height_m > s.flume.wall_height_m) r.fail("fill_height_m", "lies above the side walls (flume.wall_height_m)");
     } else if (kind == "block") {
       in.kind = InitialKind::Block;
       in.block_x_min_m = r.number("x_min_m");
@@ -401,9 +422,12 @@ Scene parse_scene(const std::string& text, const std::string& source) {
       if (in.block_x_min_m < 0 || in.block_x_max_m > s.flume.length_m) r.fail("x_min_m", "the block lies outside the channel");
       if (!s.baffle_rows.empty() && in.block_x_max_m > s.baffle_rows.front().x_m)
         r.fail("x_max_m", "the block reaches into the first baffle row");
+      if (s.barrier && in.block_x_max_m > s.barrier->x_m) r.fail("x_max_m", "the block reaches into the barrier");
       in.fill_height_m = r.number("height_m");
       require_positive(r, "height_m", in.fill_height_m);
+      if (in.fill_height_m > s.flume.wall_height_m) r.fail("height_m", "lies above the side walls (flume.wall_height_m)");
       in.block_velocity_m_s = r.number_or("velocity_m_s", 0.0);
+      if (in.block_velocity_m_s < 0) r.fail("velocity_m_s", "must not be negative (it points down the channel)");
     } else {
       r.fail("kind", "must be \"container\" or \"block\" (got \"" + kind + "\")");
     }
@@ -424,6 +448,8 @@ Scene parse_scene(const std::string& text, const std::string& source) {
     require_positive(r, "checkpoint_every_s", s.run.checkpoint_every_s);
     s.run.outlet_x_m = r.opt_number("outlet_x_m");
     if (s.run.outlet_x_m && *s.run.outlet_x_m <= 0) r.fail("outlet_x_m", "must be positive");
+    if (s.run.outlet_x_m && s.initial.kind == InitialKind::Block && *s.run.outlet_x_m <= s.initial.block_x_max_m)
+      r.fail("outlet_x_m", "lies inside the block (initial.x_max_m): its grains would leave at once");
     r.finish();
   }
   top.finish();

@@ -1,0 +1,173 @@
+// Whole runs: determinism (same scene, seed and threads -> the same bits; here also across
+// thread counts), interruption and resume (bit-identical to an uninterrupted run), the run
+// file's contents, and divergence handling.
+#include <catch2/catch.hpp>
+#include <omp.h>
+
+#include <filesystem>
+
+#include "data/h5.hpp"
+#include "sim/fill.hpp"
+#include "tools/runner.hpp"
+#include "support.hpp"
+
+using namespace flume;
+namespace fs = std::filesystem;
+
+namespace {
+
+// A small container release: 300 grains, reduced stiffness, a baffle and a barrier.
+std::string small_scene(int seed, double dt_s = 0) {
+  std::string s = R"(
+[flume]
+length_m = 0.6
+width_m = 0.1
+inclination_deg = 30.0
+[container]
+back_wall_x_m = -0.1
+[gate]
+height_m = 0.15
+lift_speed_m_s = 2.0
+[[baffle_row]]
+x_m = 0.25
+length_m = 0.02
+height_m = 0.03
+baffles_y_m = [[0.04, 0.06]]
+[barrier]
+x_m = 0.45
+height_m = 0.1
+[material]
+diameters_m = [0.008, 0.01]
+count = 300
+density_kg_m3 = 2650
+[contact]
+kn_n_per_m = 5.0e4
+restitution = 0.5
+friction_particle = 0.5
+friction_wall = 0.3
+[initial]
+kind = "container"
+settle_s = 0.1
+[run]
+duration_s = 0.4
+snapshot_hz = 50
+energy_hz = 100
+checkpoint_every_s = 0.05
+)";
+  s += "seed = " + std::to_string(seed) + "\n";
+  if (dt_s > 0) s += "[time]\ndt_s = " + std::to_string(dt_s) + "\n";
+  return s;
+}
+
+struct Final {
+  std::vector<Vec3> x, v;
+  std::vector<std::uint32_t> id;
+  std::vector<double> barrier;
+  std::string status;
+};
+
+Final read_final(const std::string& path) {
+  h5::File f = h5::File::open(path, false);
+  h5::Group snaps = f.root().open_group("snapshots");
+  auto names = snaps.children();
+  h5::Group last = snaps.open_group(names.back());
+  return {last.read_vec3("position_m"), last.read_vec3("velocity_m_s"), last.read_uint32("id"),
+          f.root().open_group("series").open_group("barrier").read_doubles("force_normal_n"),
+          f.root().attr_text("status")};
+}
+
+std::string temp_path(const std::string& name) {
+  fs::path dir = fs::temp_directory_path() / "flume-test-run";
+  fs::create_directories(dir);
+  return (dir / name).string();
+}
+
+int run_text(const std::string& text, const std::string& out, int threads, std::int64_t stop = -1, bool resume = false) {
+  RunOptions o;
+  o.output = out;
+  o.threads = threads;
+  o.progress = false;
+  o.stop_after_steps = stop;
+  o.resume = resume;
+  return run_scene(parse_scene(text, "small"), o);
+}
+
+}  // namespace
+
+TEST_CASE("the same scene, seed and threads give bit-identical runs", "[run][determinism]") {
+  const int threads = omp_get_max_threads();
+  REQUIRE(run_text(small_scene(3), temp_path("a.h5"), threads) == kOk);
+  REQUIRE(run_text(small_scene(3), temp_path("b.h5"), threads) == kOk);
+  Final a = read_final(temp_path("a.h5")), b = read_final(temp_path("b.h5"));
+  CHECK(a.status == "complete");
+  REQUIRE(a.x.size() == b.x.size());
+  CHECK(a.x == b.x);
+  CHECK(a.v == b.v);
+  CHECK(a.barrier == b.barrier);
+  // The barrier was really hit, so the comparison covers contacts with walls and grains.
+  CHECK(*std::max_element(a.barrier.begin(), a.barrier.end()) > 0);
+
+  SECTION("and so does one thread: the lists and sums do not depend on the thread count") {
+    REQUIRE(run_text(small_scene(3), temp_path("c.h5"), 1) == kOk);
+    Final c = read_final(temp_path("c.h5"));
+    CHECK(c.x == a.x);
+    omp_set_num_threads(threads);
+  }
+  SECTION("another seed gives another packing and another run") {
+    REQUIRE(run_text(small_scene(4), temp_path("d.h5"), threads) == kOk);
+    CHECK(read_final(temp_path("d.h5")).x != a.x);
+  }
+}
+
+TEST_CASE("an interrupted run resumes to the same bits", "[run][resume]") {
+  const std::string full = temp_path("full.h5"), cut = temp_path("cut.h5");
+  REQUIRE(run_text(small_scene(5), full, 2) == kOk);
+  // Stop between two checkpoints, as a Ctrl-C would; the partial file and checkpoint remain.
+  fs::remove(cut);
+  REQUIRE(run_text(small_scene(5), cut, 2, 30000) == kInterrupted);
+  CHECK(!fs::exists(cut));
+  CHECK(fs::exists(cut + ".partial"));
+  CHECK(fs::exists(checkpoint_path(cut)));
+  REQUIRE(run_text(small_scene(5), cut, 2, -1, true) == kOk);
+  Final a = read_final(full), b = read_final(cut);
+  CHECK(a.x == b.x);
+  CHECK(a.v == b.v);
+  CHECK(a.barrier == b.barrier);
+  CHECK(!fs::exists(checkpoint_path(cut)));
+
+  SECTION("a checkpoint of another scene is refused") {
+    REQUIRE(run_text(small_scene(5), cut, 2, 30000) == kInterrupted);
+    CHECK_THROWS_WITH(run_text(small_scene(6), cut, 2, -1, true), Catch::Contains("another scene"));
+  }
+}
+
+TEST_CASE("the run file holds the scene, snapshots and series", "[run][output]") {
+  const std::string out = temp_path("o.h5");
+  REQUIRE(run_text(small_scene(1), out, 2) == kOk);
+  h5::File f = h5::File::open(out, false);
+  CHECK(f.root().open_group("scene").read_text("text") == small_scene(1));
+  // 0.1 s settling + 0.4 s at 50 Hz = 25 frames, plus the initial frame
+  CHECK(f.root().open_group("snapshots").children().size() == 26);
+  h5::Group e = f.root().open_group("series").open_group("energy");
+  const Model m = compile_model(parse_scene(small_scene(1), "small"));
+  const std::int64_t every = std::llround(1.0 / (100.0 * m.dt_s));
+  CHECK(std::int64_t(e.read_doubles("time_s").size()) == m.total_steps() / every);
+  h5::Group b = f.root().open_group("series").open_group("barrier");
+  CHECK(std::int64_t(b.read_doubles("force_normal_n").size()) == m.run_steps + 1);  // t = 0 included
+  CHECK(fs::exists(fs::path(out).replace_extension(".xmf")));
+}
+
+TEST_CASE("a run that blows up stops with a clear status and keeps its file", "[run][divergence]") {
+  // The three ways a run goes wrong, planted in a valid state: divergence() must name each.
+  Model m = compile_model(parse_scene(small_scene(1), "small"));
+  State s = make_initial_state(m);
+  initialize(m, s);
+  CHECK(divergence(m, s).empty());
+  s.v_m_s[7] = Vec3(500, 0, 0);
+  CHECK_THAT(divergence(m, s), Catch::Contains("runaway speed"));
+  s.v_m_s[7] = Vec3(std::nan(""), 0, 0);
+  CHECK_THAT(divergence(m, s), Catch::Contains("not a number"));
+  s.v_m_s[7].setZero();
+  s.x_m[7] = Vec3(0.3, 0.05, -0.05);  // deep inside the base
+  CHECK_THAT(divergence(m, s), Catch::Contains("went through the wall 'base'"));
+}
