@@ -28,10 +28,14 @@ add_library(flume_sim
 target_include_directories(flume_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(flume_sim PUBLIC Eigen3::Eigen tomlplusplus::tomlplusplus spdlog::spdlog OpenMP::OpenMP_CXX)
 
+# sensors/: instruments and their ground truth; they read a State and never change it.
+add_library(flume_sensors sensors/ground_truth.cpp)
+target_link_libraries(flume_sensors PUBLIC flume_sim)
+
 # data/: HDF5 run files, XDMF sidecars, checkpoints.
-add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp)
+add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/lab_test.cpp)
 target_include_directories(flume_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
-target_link_libraries(flume_data PUBLIC flume_sim ${HDF5_C_LIBRARIES})
+target_link_libraries(flume_data PUBLIC flume_sim flume_sensors ${HDF5_C_LIBRARIES})
 
 # tools/: the `flume` command and the run driver. The demo scene is compiled in as the default.
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/data/scenes/demo.toml DEMO_SCENE)

@@ -26,6 +26,10 @@ void write_series(const h5::Group& g, const RunSeries& s) {
   g.write("potential_j", s.potential_j);
   g.write("elastic_j", s.elastic_j);
   g.write("grains", s.grains);
+  g.write("probe_t_s", s.probe_t_s);
+  std::vector<double> flat;
+  for (const auto& v : s.probe_values) flat.insert(flat.end(), v.begin(), v.end());
+  g.write("probe_values", flat);
 }
 
 void read_series(const h5::Group& g, RunSeries& s) {
@@ -38,6 +42,14 @@ void read_series(const h5::Group& g, RunSeries& s) {
   s.potential_j = g.read_doubles("potential_j");
   s.elastic_j = g.read_doubles("elastic_j");
   s.grains = g.read_doubles("grains");
+  s.probe_t_s = g.read_doubles("probe_t_s");
+  const std::vector<double> flat = g.read_doubles("probe_values");
+  const std::size_t n = s.probe_t_s.size();
+  if (flat.size() != n * s.probes.size())
+    throw h5::H5Error("the checkpoint's probes differ from this run's; refusing to resume");
+  s.probe_values.assign(s.probes.size(), {});
+  for (std::size_t k = 0; k < s.probes.size(); ++k)
+    s.probe_values[k].assign(flat.begin() + std::ptrdiff_t(k * n), flat.begin() + std::ptrdiff_t((k + 1) * n));
 }
 
 }  // namespace
@@ -48,6 +60,7 @@ void save_checkpoint(const std::string& path, const Model& model, const State& s
     h5::File f = h5::File::create(tmp);
     h5::Group& r = f.root();
     r.write_text("scene_text", model.scene_text);
+    r.attr("seed", std::int64_t(model.seed));
     r.attr("step", s.step);
     r.attr("t_s", s.t_s);
     r.attr("t_at_build_s", s.t_at_build_s);
@@ -84,8 +97,8 @@ void save_checkpoint(const std::string& path, const Model& model, const State& s
 void load_checkpoint(const std::string& path, const Model& model, State& s, RunSeries& series) {
   h5::File f = h5::File::open(path, false);
   h5::Group& r = f.root();
-  if (r.read_text("scene_text") != model.scene_text)
-    throw h5::H5Error(path + ": the checkpoint was made from another scene; refusing to resume");
+  if (r.read_text("scene_text") != model.scene_text || r.attr_int("seed") != std::int64_t(model.seed))
+    throw h5::H5Error(path + ": the checkpoint was made from another scene or seed; refusing to resume");
   s = State();
   s.step = r.attr_int("step");
   s.t_s = r.attr_double("t_s");

@@ -10,11 +10,6 @@ struct Quiet {
   Quiet() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
 } quiet;
 
-Handle dataspace(std::initializer_list<hsize_t> dims) {
-  std::vector<hsize_t> d(dims);
-  return Handle(H5Screate_simple(int(d.size()), d.data(), nullptr), H5Sclose);
-}
-
 // Chunked and compressed for arrays large enough to gain from it.
 Handle create_props(const std::vector<hsize_t>& dims) {
   Handle p(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);

@@ -81,6 +81,21 @@ void RunWriter::finish(const RunSeries& series, const RunInfo& info, const Model
   e.write("potential_j", series.potential_j);
   e.write("elastic_j", series.elastic_j);
   e.write("grains_in_domain", series.grains);
+  if (!series.probes.empty()) {
+    h5::Group pg = root.group("probes");
+    pg.attr("note", std::string("ground truth: grain centres over each photo cell's window (count), or the height "
+                                "of the highest grain centre in each laser footprint (top_m, NaN when empty)"));
+    pg.write("time_s", series.probe_t_s);
+    for (std::size_t k = 0; k < series.probes.size(); ++k) {
+      const ColumnProbe& pr = series.probes[k];
+      h5::Group g = pg.group(pr.id);
+      g.attr("kind", std::string(pr.kind == ProbeKind::ColumnCount ? "column_count" : "column_top"));
+      g.attr("x_m", pr.x_m);
+      g.attr("y_m", pr.y_m);
+      g.attr("half_width_m", pr.half_width_m);
+      g.write(pr.kind == ProbeKind::ColumnCount ? "count" : "top_m", series.probe_values[k]);
+    }
+  }
   root.attr("status", info.status);
   root.attr("message", info.message);
   root.attr("wall_s", info.wall_s);

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "data/h5.hpp"
+#include "sensors/ground_truth.hpp"
 #include "sim/model.hpp"
 #include "sim/state.hpp"
 
@@ -17,6 +18,10 @@ struct RunSeries {
   std::vector<double> barrier_t_s, barrier_normal_n, barrier_dynamic_n;
   // Energies and the grain count in the domain, at the model's energy rate.
   std::vector<double> energy_t_s, translational_j, rotational_j, potential_j, elastic_j, grains;
+  // Ground-truth probes (see sensors/ground_truth.hpp), at the probe rate from the release.
+  std::vector<ColumnProbe> probes;
+  std::vector<double> probe_t_s;
+  std::vector<std::vector<double>> probe_values;  // [probe][sample]
 };
 
 struct RunInfo {

@@ -62,11 +62,12 @@ double grain_mass(double d, double rho) { return rho * std::numbers::pi / 6.0 * 
 struct PairTimes {
   double duration_s, stability_s;
 };
-PairTimes pair_times(const ContactLaw& law, double m_eff, const std::string& source) {
+// `key` names the scene key that sets this pair kind's damping.
+PairTimes pair_times(const ContactLaw& law, double m_eff, const std::string& source, const std::string& key) {
   const double w0 = std::sqrt(law.kn_n_per_m / m_eff);
   const double zeta = law.gamma_per_s(m_eff) / (2.0 * w0);
   if (zeta >= 1.0)
-    throw SceneError(source, "contact", "the normal damping is overcritical (zeta = " + std::to_string(zeta) +
+    throw SceneError(source, key, "the normal damping is overcritical (zeta = " + std::to_string(zeta) +
                                             "): grains would stick, not bounce");
   // Velocity Verlet on a damped oscillator is stable for dt < 2/w0 * (sqrt(1+zeta^2) - zeta).
   // The tangential spring acting on rotation has w^2 = 3.5 kt/m_eff for solid spheres.
@@ -99,13 +100,16 @@ Model compile_model(const Scene& s) {
   // Contact laws and the time step.
   m.grain_grain = make_law(s.contact, false);
   m.grain_wall = make_law(s.contact, true);
+  const bool fixed = s.contact.damping == DampingMode::FixedGamma;
+  const std::string gg_key = fixed ? "contact.gamma_n_particle_per_s" : "contact.restitution";
+  const std::string gw_key = fixed ? "contact.gamma_n_wall_per_s" : "contact.restitution";
   const double m_min = grain_mass(dmin, m.density_kg_m3);
-  PairTimes gg = pair_times(m.grain_grain, 0.5 * m_min, s.source);
-  PairTimes gw = pair_times(m.grain_wall, m_min, s.source);
+  PairTimes gg = pair_times(m.grain_grain, 0.5 * m_min, s.source, gg_key);
+  PairTimes gw = pair_times(m.grain_wall, m_min, s.source, gw_key);
   // With fixed gamma the damping ratio varies with size; check the heaviest grains too.
   const double m_max = grain_mass(dmax, m.density_kg_m3);
-  pair_times(m.grain_grain, 0.5 * m_max, s.source);
-  pair_times(m.grain_wall, m_max, s.source);
+  pair_times(m.grain_grain, 0.5 * m_max, s.source, gg_key);
+  pair_times(m.grain_wall, m_max, s.source, gw_key);
   m.contact_duration_min_s = std::min(gg.duration_s, gw.duration_s);
   m.dt_stability_limit_s = std::min(gg.stability_s, gw.stability_s);
   if (s.time.dt_s) {
@@ -116,6 +120,11 @@ Model compile_model(const Scene& s) {
     m.dt_s = *s.time.dt_s;
   } else {
     m.dt_s = m.contact_duration_min_s / s.time.steps_per_contact;
+    // Few steps per contact with a stiff tangential spring or strong damping can still exceed it.
+    if (m.dt_s > m.dt_stability_limit_s)
+      throw SceneError(s.source, "time.steps_per_contact",
+                       "the derived step " + std::to_string(m.dt_s) + " s is above the explicit stability limit " +
+                           std::to_string(m.dt_stability_limit_s) + " s; use more steps per contact");
   }
   m.settle_steps = std::llround(s.initial.settle_s / m.dt_s);
   m.run_steps = std::llround(s.run.duration_s / m.dt_s);
@@ -133,6 +142,12 @@ Model compile_model(const Scene& s) {
     m.periodic.y = true;
     m.periodic.y_lo_m = 0.0;
     m.periodic.y_len_m = W;
+    // The neighbour grid needs at least 3 cells across a periodic axis (sim/neighbors.cpp).
+    const double cutoff = 2.0 * m.r_max_m + m.skin_m;
+    if (W < 3.0 * cutoff)
+      throw SceneError(s.source, "flume.width_m",
+                       "a periodic channel must be at least 3 neighbour cells (3 x " + std::to_string(cutoff) +
+                           " m) wide for the largest grains");
   }
   if (s.container)
     m.walls.push_back(box("back_wall", WallRole::BackWall, {x0 - pad, -pad, -pad}, {x0, W + pad, top}));
@@ -192,8 +207,12 @@ Model compile_model(const Scene& s) {
     m.release_velocity_m_s = s.initial.block_velocity_m_s;
   }
   const Vec3 extent = m.fill_hi_m - m.fill_lo_m;
-  if ((extent.array() <= 0).any())
-    throw SceneError(s.source, "initial", "the fill region is empty (smaller than one grain)");
+  const bool block = s.initial.kind == InitialKind::Block;
+  const char* extent_key[3] = {block ? "initial.x_max_m" : "container.back_wall_x_m", "flume.width_m",
+                               block ? "initial.height_m" : "initial.fill_height_m"};
+  for (int a = 0; a < 3; ++a)
+    if (!(extent[a] > 0))
+      throw SceneError(s.source, extent_key[a], "the fill region is empty (smaller than one grain)");
   double solid = 0;
   for (const auto& g : m.grains) solid += g.count * std::numbers::pi / 6.0 * std::pow(g.diameter_m, 3);
   const double fraction = solid / extent.prod();

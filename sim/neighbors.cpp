@@ -115,6 +115,9 @@ void index_contact_lists(State& s) {
   L.force.assign(L.size(), Vec3::Zero());
   L.n_cross_ft.assign(L.size(), Vec3::Zero());
   L.half_overlap.assign(L.size(), 0.0);
+  // A pair that carries history was touching; it must be released if it is apart next step.
+  L.touching.resize(L.size());
+  for (std::size_t k = 0; k < L.size(); ++k) L.touching[k] = !L.shear[k].isZero(0.0);
   L.incident_start.assign(n + 1, 0);
   for (std::size_t k = 0; k < L.size(); ++k) ++L.incident_start[L.i[k] + 1], ++L.incident_start[L.j[k] + 1];
   for (std::size_t p = 0; p < n; ++p) L.incident_start[p + 1] += L.incident_start[p];
@@ -127,6 +130,8 @@ void index_contact_lists(State& s) {
   WallPairList& W = s.wall_pairs;
   W.force.assign(W.size(), Vec3::Zero());
   W.torque.assign(W.size(), Vec3::Zero());
+  W.touching.resize(W.size());
+  for (std::size_t k = 0; k < W.size(); ++k) W.touching[k] = !W.shear[k].isZero(0.0);
   W.start.assign(n + 1, 0);
   for (std::size_t k = 0; k < W.size(); ++k) ++W.start[W.p[k] + 1];
   for (std::size_t p = 0; p < n; ++p) W.start[p + 1] += W.start[p];

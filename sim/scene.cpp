@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <numbers>
 #include <set>
@@ -308,13 +309,14 @@ void check_slits(const Scene& s, const std::string& source) {
     if (s.flume.sides == Sides::Periodic) gaps.push_back(left + right);  // the two edge gaps join
     else { gaps.push_back(left); gaps.push_back(right); }
     for (double g : gaps)
-      if (g > 1e-9 && g < dmax)
+      if (g > 1e-9 && g < dmax - 1e-9)  // (a slit exactly one grain wide, up to rounding, is allowed)
         throw SceneError(source, key, "a slit of " + std::to_string(g * 1e3) + " mm is narrower than the largest grain (" +
                                           std::to_string(dmax * 1e3) + " mm)");
     if (ri > 0) {
       const auto& prev = s.baffle_rows[ri - 1];
       if (row.x_m < prev.x_m + prev.length_m)
-        throw SceneError(source, "baffle_row[" + std::to_string(ri) + "].x_m", "overlaps the previous row");
+        throw SceneError(source, "baffle_row[" + std::to_string(ri) + "].x_m",
+                         "overlaps the previous row, or lies upstream of it (list rows downstream, apart)");
     }
   }
   if (s.barrier && !s.baffle_rows.empty()) {
@@ -457,6 +459,8 @@ Scene parse_scene(const std::string& text, const std::string& source) {
 }
 
 Scene load_scene(const std::string& path) {
+  std::error_code ec;  // a directory opens as a stream but reads as nothing ("empty")
+  if (std::filesystem::is_directory(path, ec)) throw SceneError(path, "", "is a directory, not a scene file");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw SceneError(path, "", "cannot open the file (missing or unreadable)");
   std::stringstream ss;

@@ -16,6 +16,8 @@ struct PairList {
   std::vector<Vec3> force;                 // on i, this step [N] (j gets the opposite)
   std::vector<Vec3> n_cross_ft;            // n x F_t [N]: torque on each = -(r - half_overlap) * this
   std::vector<double> half_overlap;        // [m], 0 when apart
+  // 1 while in contact. Most candidates never touch: their outputs stay zero and are skipped.
+  std::vector<std::uint8_t> touching;
   // Per particle, the pairs it takes part in: entry = (k << 1) | (1 if the particle is j).
   std::vector<std::int32_t> incident_start;  // (n + 1)
   std::vector<std::uint32_t> incident;
@@ -29,6 +31,7 @@ struct WallPairList {
   std::vector<Vec3> shear;       // tangential spring of the grain relative to the wall [m]
   std::vector<Vec3> force;       // on the grain, this step [N]
   std::vector<Vec3> torque;      // on the grain, this step [N m]
+  std::vector<std::uint8_t> touching;
   std::vector<std::int32_t> start;  // (n + 1)
   std::size_t size() const { return p.size(); }
 };

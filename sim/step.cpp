@@ -27,12 +27,16 @@ void pair_forces(const Model& model, State& s) {
     const double reach = ri + rj;
     const double dist2 = d.squaredNorm();
     if (dist2 >= reach * reach) {  // apart: no force, and the spring is released
-      L.shear[k].setZero();
-      L.force[k].setZero();
-      L.n_cross_ft[k].setZero();
-      L.half_overlap[k] = 0;
+      if (L.touching[k]) {
+        L.touching[k] = 0;
+        L.shear[k].setZero();
+        L.force[k].setZero();
+        L.n_cross_ft[k].setZero();
+        L.half_overlap[k] = 0;
+      }
       continue;
     }
+    L.touching[k] = 1;
     const double dist = std::sqrt(dist2);
     const Vec3 n = d / dist;
     const double overlap = reach - dist, h = 0.5 * overlap;
@@ -58,11 +62,15 @@ void wall_forces(const Model& model, State& s) {
     double overlap;
     wall_box_at(w, t, lo, hi);
     if (!w.active(t) || !sphere_box_contact(s.x_m[p], s.r_m[p], lo, hi, n, overlap)) {
-      L.shear[k].setZero();
-      L.force[k].setZero();
-      L.torque[k].setZero();
+      if (L.touching[k]) {
+        L.touching[k] = 0;
+        L.shear[k].setZero();
+        L.force[k].setZero();
+        L.torque[k].setZero();
+      }
       continue;
     }
+    L.touching[k] = 1;
     const double lever = s.r_m[p] - 0.5 * overlap;
     const Vec3 v_rel = s.v_m_s[p] - w.velocity_at(t) - lever * s.w_rad_s[p].cross(n);
     Vec3 ft;
@@ -84,11 +92,13 @@ void gather_and_kick(const Model& model, State& s) {
     const double r = s.r_m[p];
     for (std::int32_t e = L.incident_start[p]; e < L.incident_start[p + 1]; ++e) {
       const std::uint32_t k = L.incident[e] >> 1;
+      if (!L.touching[k]) continue;
       if (L.incident[e] & 1u) f -= L.force[k];
       else f += L.force[k];
       tq -= (r - L.half_overlap[k]) * L.n_cross_ft[k];
     }
     for (std::int32_t k = W.start[p]; k < W.start[p + 1]; ++k) {
+      if (!W.touching[k]) continue;
       f += W.force[k];
       tq += W.torque[k];
     }
@@ -108,6 +118,7 @@ void wall_loads(const Model& model, State& s) {
   // The paper counts a grain as static below 0.1 m/s and leaves its load out of F.
   constexpr double static_speed2 = 0.1 * 0.1;
   for (std::size_t k = 0; k < L.size(); ++k) {
+    if (!L.touching[k]) continue;
     out.force_n[L.wall[k]] -= L.force[k];
     if (L.wall[k] == barrier) {
       const double fx = -L.force[k].x();

@@ -14,3 +14,11 @@ flume_test(test_incline test_incline.cpp)
 flume_test(test_energy test_energy.cpp)
 flume_test(test_walls test_walls.cpp)
 flume_test(test_run test_run.cpp)
+include(scene_tests.cmake)
+
+# The EX set-up against the independent LIGGGHTS runs EX and EX2 of ../shared/lab-examples:
+# 3 packing seeds, about 5 minutes each on 2 cores (tools/validate_ex; criteria in validate_ex.py).
+add_test(NAME validation_ex
+         COMMAND sh -c "rm -rf ${CMAKE_CURRENT_BINARY_DIR}/validate-ex && FLUME=$<TARGET_FILE:flume> CHECK=1 ${PROJECT_SOURCE_DIR}/tools/validate_ex 3 ${CMAKE_CURRENT_BINARY_DIR}/validate-ex"
+         WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(validation_ex PROPERTIES LABELS validation TIMEOUT 3600)

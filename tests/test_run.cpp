@@ -5,6 +5,8 @@
 #include <omp.h>
 
 #include <filesystem>
+#include <fstream>
+#include <regex>
 
 #include "data/h5.hpp"
 #include "sim/fill.hpp"
@@ -154,7 +156,74 @@ TEST_CASE("the run file holds the scene, snapshots and series", "[run][output]")
   CHECK(std::int64_t(e.read_doubles("time_s").size()) == m.total_steps() / every);
   h5::Group b = f.root().open_group("series").open_group("barrier");
   CHECK(std::int64_t(b.read_doubles("force_normal_n").size()) == m.run_steps + 1);  // t = 0 included
-  CHECK(fs::exists(fs::path(out).replace_extension(".xmf")));
+  // Every dataset the XDMF sidecar points ParaView to exists, with the size it states.
+  std::ifstream xmf(fs::path(out).replace_extension(".xmf"));
+  REQUIRE(xmf);
+  const std::string text((std::istreambuf_iterator<char>(xmf)), std::istreambuf_iterator<char>());
+  const std::regex item(R"re(<DataItem Dimensions="(\d+)( 3)?"[^>]*>o\.h5:(/snapshots/(\d+)/(\w+))</DataItem>)re");
+  int items = 0;
+  for (auto it = std::sregex_iterator(text.begin(), text.end(), item); it != std::sregex_iterator(); ++it, ++items) {
+    const auto& m = *it;
+    h5::Group g = f.root().open_group("snapshots").open_group(m[4]);
+    const std::size_t n = m[2].matched ? g.read_vec3(m[5]).size() : (m[5] == "id" ? g.read_uint32("id").size() : g.read_doubles(m[5]).size());
+    CHECK(n == std::stoul(m[1]));
+  }
+  CHECK(items == 26 * 5);
+}
+
+TEST_CASE("the paper's set-up: a block released at a speed, with periodic sides", "[run][block]") {
+  std::string text = R"(
+[flume]
+length_m = 0.6
+width_m = 0.06
+inclination_deg = 26.0
+sides = "periodic"
+[[baffle_row]]
+x_m = 0.35
+length_m = 0.02
+height_m = 0.03
+baffles_y_m = [[0.0, 0.01], [0.05, 0.06]]
+[material]
+diameters_m = [0.005]
+count = 400
+density_kg_m3 = 2650
+[contact]
+kn_n_per_m = 2.0e4
+restitution = 0.5
+friction_particle = 0.7
+friction_wall = 0.7
+[initial]
+kind = "block"
+settle_s = 0.4
+x_min_m = 0.05
+x_max_m = 0.25
+height_m = 0.05
+velocity_m_s = 2.7
+[run]
+duration_s = 0.02
+snapshot_hz = 100
+)";
+  const Model m = compile_model(parse_scene(text, "block"));
+  // The two edge baffles touch the periodic boundary and get images across it.
+  int images = 0;
+  for (const auto& w : m.walls) images += w.name.find("_image") != std::string::npos;
+  CHECK(images == 2);
+  State s = make_initial_state(m);
+  initialize(m, s);
+  double mean_vx = 0;
+  while (s.step < m.total_steps()) {
+    step(m, s);
+    if (s.step == m.settle_steps) {
+      mean_vx = 0;
+      for (const auto& v : s.v_m_s) mean_vx += v.x() / double(s.size());
+    }
+  }
+  // Settled (nearly at rest) before the release, then launched at 2.7 m/s down the channel.
+  CHECK(mean_vx == Approx(2.7).margin(0.05));
+  CHECK(divergence(m, s).empty());
+  // Periodic sides: grains cross y = 0 and y = W and are wrapped back, none are lost.
+  CHECK(s.size() == 400);
+  for (const auto& x : s.x_m) CHECK((x.y() > -m.skin_m && x.y() < m.width_m + m.skin_m));
 }
 
 TEST_CASE("a run that blows up stops with a clear status and keeps its file", "[run][divergence]") {

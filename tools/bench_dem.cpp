@@ -117,8 +117,8 @@ std::size_t state_bytes(const State& s) {
   const WallPairList& W = s.wall_pairs;
   return b(s.x_m) + b(s.v_m_s) + b(s.w_rad_s) + b(s.f_n) + b(s.torque_nm) + b(s.r_m) + b(s.inv_mass_kg) +
          b(s.inv_inertia_kg_m2) + b(s.id) + b(s.x_at_build_m) + b(L.i) + b(L.j) + b(L.image_x) + b(L.image_y) +
-         b(L.shear) + b(L.force) + b(L.n_cross_ft) + b(L.half_overlap) + b(L.incident_start) + b(L.incident) +
-         b(W.p) + b(W.wall) + b(W.shear) + b(W.force) + b(W.torque) + b(W.start);
+         b(L.shear) + b(L.force) + b(L.n_cross_ft) + b(L.half_overlap) + b(L.touching) + b(L.incident_start) + b(L.incident) +
+         b(W.p) + b(W.wall) + b(W.shear) + b(W.force) + b(W.torque) + b(W.touching) + b(W.start);
 }
 
 struct EngineRun {

@@ -6,6 +6,7 @@
 #include <iostream>
 
 #include "data/h5.hpp"
+#include "data/lab_test.hpp"
 #include "sim/model.hpp"
 #include "tools/bench_dem.hpp"
 #include "tools/runner.hpp"
@@ -48,12 +49,19 @@ int main(int argc, char** argv) {
   RunOptions ropt;
   CLI::App* run = app.add_subcommand("run", "Run a scene and write RUN.h5 (+ RUN.xmf for ParaView).\n"
                                             "Without SCENE it runs the embedded demo scene (data/scenes/demo.toml).");
-  run->add_option("scene", scene_path, "scene file (TOML); see data/scenes/ and data/SCENE.md")->check(CLI::ExistingFile);
+  run->add_option("scene", scene_path, "scene file (TOML); see data/scenes/ and data/SCENE.md");
   run->add_option("-o,--output", out_path, "run file to write (HDF5)")->capture_default_str();
   run->add_option("-t,--threads", ropt.threads, "OpenMP threads (default: all cores)");
   run->add_flag("--resume", ropt.resume, "continue an interrupted run from RUN.h5.ckpt, bit for bit");
   bool quiet = false;
   run->add_flag("-q,--quiet", quiet, "no progress lines");
+  std::int64_t seed = -1;
+  run->add_option("--seed", seed, "override the scene's packing seed (for ensembles)");
+  std::string probes_from;
+  run->add_option("--probes", probes_from,
+                  "record the ground truth behind a lab test's photo cells and lasers (its test.toml),\n"
+                  "at its logger rate, into /probes of the run file")
+      ->check(CLI::ExistingFile);
 
   std::string check_path;
   CLI::App* chk = app.add_subcommand("check", "Validate a scene and print what it compiles to (time step, Tb, ...).");
@@ -84,7 +92,14 @@ int main(int argc, char** argv) {
     if (*run) {
       ropt.output = out_path;
       ropt.progress = !quiet;
-      return run_scene(scene_from(scene_path), ropt);
+      Scene scene = scene_from(scene_path);
+      if (seed >= 0) scene.run.seed = std::uint64_t(seed);
+      if (!probes_from.empty()) {
+        const LabTest test = load_lab_test(probes_from);
+        ropt.probes = truth_probes(test);
+        ropt.probe_hz = test.logger_rate_hz;
+      }
+      return run_scene(scene, ropt);
     }
     if (*chk) return check(check_path);
     if (*show) {

@@ -59,6 +59,8 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
 
   State state;
   RunSeries series;
+  series.probes = opt.probes;
+  series.probe_values.assign(opt.probes.size(), {});
   RunWriter writer;
   const std::string ckpt = checkpoint_path(opt.output);
   if (opt.resume) {
@@ -76,6 +78,7 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
 
   const std::int64_t snap_every = every_steps(model.snapshot_hz, model.dt_s);
   const std::int64_t energy_every = every_steps(model.energy_hz, model.dt_s);
+  const std::int64_t probe_every = opt.probes.empty() ? 0 : every_steps(opt.probe_hz, model.dt_s);
   const std::int64_t ckpt_every = std::max<std::int64_t>(1, std::llround(model.checkpoint_every_s / model.dt_s));
   constexpr std::int64_t health_every = 500;
 
@@ -94,6 +97,11 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
       series.barrier_t_s.push_back(state.t_s);
       series.barrier_normal_n.push_back(state.loads.barrier_normal_n);
       series.barrier_dynamic_n.push_back(state.loads.barrier_dynamic_n);
+    }
+    if (probe_every && state.t_s >= 0 && (state.step - model.settle_steps) % probe_every == 0) {
+      const std::vector<double> v = sample_probes(opt.probes, state);
+      series.probe_t_s.push_back(state.t_s);
+      for (std::size_t k = 0; k < v.size(); ++k) series.probe_values[k].push_back(v[k]);
     }
     if (energy_every && state.step % energy_every == 0) {
       const Energy e = energy(model, state);

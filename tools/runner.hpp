@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <string>
 
+#include "sensors/ground_truth.hpp"
 #include "sim/scene.hpp"
 
 namespace flume {
@@ -25,6 +26,8 @@ struct RunOptions {
   int threads = 0;                  // 0: OpenMP's default
   bool progress = true;
   std::int64_t stop_after_steps = -1;  // stop as if interrupted at this step (for tests)
+  std::vector<ColumnProbe> probes;  // ground-truth probes sampled from the release on
+  double probe_hz = 0;
 };
 
 // Returns an Exit code; scene and file errors propagate as exceptions (SceneError, H5Error).
