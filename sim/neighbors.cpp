@@ -64,6 +64,13 @@ void permute(std::vector<T>& v, const std::vector<Index>& order) {
   v.swap(out);
 }
 
+// Reorders (or, with fewer indices, filters) every per-grain array: row k <- row order[k].
+void permute_grains(State& s, const std::vector<Index>& order) {
+  permute(s.x_m, order), permute(s.v_m_s, order), permute(s.w_rad_s, order), permute(s.f_n, order);
+  permute(s.torque_nm, order), permute(s.r_m, order), permute(s.inv_mass_kg, order);
+  permute(s.inv_inertia_kg_m2, order), permute(s.id, order);
+}
+
 struct Grid {
   Vec3 lo;
   Vec3 cell;        // cell edge per axis [m]
@@ -137,13 +144,9 @@ void index_contact_lists(State& s) {
   for (std::size_t p = 0; p < n; ++p) W.start[p + 1] += W.start[p];
 }
 
-bool needs_rebuild(const Model& model, const State& s) {
+bool needs_rebuild(const Model& model, const State& s, double max_displacement2_m2) {
   if (s.pairs.incident_start.size() != s.size() + 1) return true;
-  double d2 = 0;
-  const std::size_t n = s.size();
-#pragma omp parallel for schedule(static) reduction(max : d2)
-  for (std::size_t p = 0; p < n; ++p) d2 = std::max(d2, (s.x_m[p] - s.x_at_build_m[p]).squaredNorm());
-  const double d = std::sqrt(d2);
+  const double d = std::sqrt(max_displacement2_m2);
   return 2.0 * d > model.skin_m || d + max_wall_travel(model, s.t_at_build_s, s.t_s) > model.skin_m;
 }
 
@@ -192,9 +195,7 @@ void rebuild_neighbors(const Model& model, State& s) {
       if (s.x_m[p].x() <= model.outlet_x_m) keep.push_back(Index(p));
     if (keep.size() != s.size()) {
       s.removed += std::int64_t(s.size() - keep.size());
-      permute(s.x_m, keep), permute(s.v_m_s, keep), permute(s.w_rad_s, keep), permute(s.f_n, keep);
-      permute(s.torque_nm, keep), permute(s.r_m, keep), permute(s.inv_mass_kg, keep);
-      permute(s.inv_inertia_kg_m2, keep), permute(s.id, keep);
+      permute_grains(s, keep);
     }
   }
   const std::size_t n = s.size();
@@ -213,9 +214,7 @@ void rebuild_neighbors(const Model& model, State& s) {
     std::vector<Index> order(n);
     std::vector<std::int32_t> fill(cell_start.begin(), cell_start.end() - 1);
     for (std::size_t p = 0; p < n; ++p) order[fill[cell_of[p]]++] = Index(p);
-    permute(s.x_m, order), permute(s.v_m_s, order), permute(s.w_rad_s, order), permute(s.f_n, order);
-    permute(s.torque_nm, order), permute(s.r_m, order), permute(s.inv_mass_kg, order);
-    permute(s.inv_inertia_kg_m2, order), permute(s.id, order);
+    permute_grains(s, order);
   }
 
   // 5. Grain pairs: each thread scans a contiguous range of grains; the per-thread lists are

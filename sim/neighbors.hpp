@@ -8,8 +8,9 @@
 
 namespace flume {
 
-// True when the lists built last time may miss a contact.
-bool needs_rebuild(const Model& model, const State& state);
+// True when the lists built last time may miss a contact, given the largest squared
+// displacement of a grain since then (the integrator measures it as it moves the grains).
+bool needs_rebuild(const Model& model, const State& state, double max_displacement2_m2);
 
 // Wraps periodic positions, drops grains past the outlet, re-sorts and rebuilds both lists.
 void rebuild_neighbors(const Model& model, State& state);

@@ -2,6 +2,8 @@
 
 #include <omp.h>
 
+#include <limits>
+
 #include "sim/contact_law.hpp"
 #include "sim/neighbors.hpp"
 #include "sim/walls.hpp"
@@ -157,18 +159,22 @@ void initialize(const Model& model, State& s) {
 void step(const Model& model, State& s, StageTimes* T) {
   const double dt = model.dt_s, h = 0.5 * dt;
   const std::int64_t n = std::int64_t(s.size());
+  double moved2 = 0;  // largest squared displacement since the last neighbour build
+  const bool built = s.x_at_build_m.size() == s.size();
+  if (!built) moved2 = std::numeric_limits<double>::infinity();
   timed(T ? &T->integrate_s : nullptr, [&] {
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) reduction(max : moved2)
     for (std::int64_t p = 0; p < n; ++p) {
       s.v_m_s[p] += h * s.inv_mass_kg[p] * s.f_n[p];
       s.w_rad_s[p] += h * s.inv_inertia_kg_m2[p] * s.torque_nm[p];
       s.x_m[p] += dt * s.v_m_s[p];
+      if (built) moved2 = std::max(moved2, (s.x_m[p] - s.x_at_build_m[p]).squaredNorm());
     }
   });
   ++s.step;
   s.t_s = model.time_at(s.step);
   timed(T ? &T->neighbors_s : nullptr, [&] {
-    if (needs_rebuild(model, s)) rebuild_neighbors(model, s);
+    if (needs_rebuild(model, s, moved2)) rebuild_neighbors(model, s);
   });
   compute_forces(model, s, T);
   timed(T ? &T->gather_s : nullptr, [&] { gather_and_kick(model, s); });
