@@ -66,7 +66,7 @@ void RunWriter::snapshot(const State& s) {
   file_.flush();
 }
 
-void RunWriter::finish(const RunSeries& series, const RunInfo& info, const Model& model) {
+void RunWriter::finish(const RunSeries& series, const RunInfo& info) {
   h5::Group& root = file_.root();
   h5::Group b = root.group("series").group("barrier");
   b.attr("note", std::string("force normal to the barrier face (+x) every step; dynamic leaves out grains "
@@ -100,7 +100,6 @@ void RunWriter::finish(const RunSeries& series, const RunInfo& info, const Model
   root.attr("message", info.message);
   root.attr("wall_s", info.wall_s);
   root.attr("threads", std::int64_t(info.threads));
-  (void)model;
   file_.close();
   std::error_code ec;
   fs::rename(partial_path(final_path_), final_path_, ec);

@@ -40,7 +40,7 @@ class RunWriter {
 
   void snapshot(const State& state);
   // Writes the series and the status, the XDMF sidecar, and renames the file into place.
-  void finish(const RunSeries& series, const RunInfo& info, const Model& model);
+  void finish(const RunSeries& series, const RunInfo& info);
   static std::string partial_path(const std::string& final_path) { return final_path + ".partial"; }
 
  private:

@@ -246,7 +246,7 @@ void read_contact(Reader r, Scene& s) {
   r.finish();
 }
 
-void read_baffle_row(Reader r, Scene& s, std::size_t index) {
+void read_baffle_row(Reader r, Scene& s) {
   BaffleRowSpec row;
   row.x_m = r.number("x_m");
   row.length_m = r.number("length_m");
@@ -291,7 +291,6 @@ void read_baffle_row(Reader r, Scene& s, std::size_t index) {
   std::sort(row.baffles_y_m.begin(), row.baffles_y_m.end());
   if (row.x_m < 0 || row.x_m + row.length_m > s.flume.length_m)
     r.fail("x_m", "the row lies outside the channel (0 .. " + std::to_string(s.flume.length_m) + " m)");
-  (void)index;
   r.finish();
   s.baffle_rows.push_back(std::move(row));
 }
@@ -380,7 +379,7 @@ Scene parse_scene(const std::string& text, const std::string& source) {
   }
   if (const toml::array* rows = top.opt_table_array("baffle_row")) {
     for (std::size_t i = 0; i < rows->size(); ++i)
-      read_baffle_row(Reader(*rows->get(i)->as_table(), "baffle_row[" + std::to_string(i) + "]", source), s, i);
+      read_baffle_row(Reader(*rows->get(i)->as_table(), "baffle_row[" + std::to_string(i) + "]", source), s);
   }
   if (const toml::table* t = table("barrier", false)) {
     Reader r(*t, "barrier", source);

@@ -171,8 +171,8 @@ TEST_CASE("the run file holds the scene, snapshots and series", "[run][output]")
   CHECK(items == 26 * 5);
 }
 
-TEST_CASE("the paper's set-up: a block released at a speed, with periodic sides", "[run][block]") {
-  std::string text = R"(
+namespace {
+const char* block_scene = R"(
 [flume]
 length_m = 0.6
 width_m = 0.06
@@ -203,7 +203,10 @@ velocity_m_s = 2.7
 duration_s = 0.02
 snapshot_hz = 100
 )";
-  const Model m = compile_model(parse_scene(text, "block"));
+}  // namespace
+
+TEST_CASE("the paper's set-up: a block released at a speed, with periodic sides", "[run][block]") {
+  const Model m = compile_model(parse_scene(block_scene, "block"));
   // The two edge baffles touch the periodic boundary and get images across it.
   int images = 0;
   for (const auto& w : m.walls) images += w.name.find("_image") != std::string::npos;
@@ -239,4 +242,17 @@ TEST_CASE("a run that blows up stops with a clear status and keeps its file", "[
   s.v_m_s[7].setZero();
   s.x_m[7] = Vec3(0.3, 0.05, -0.05);  // deep inside the base
   CHECK_THAT(divergence(m, s), Catch::Contains("went through the wall 'base'"));
+}
+
+TEST_CASE("a diverging run stops, exits 3 and keeps what it wrote, marked diverged", "[run][divergence]") {
+  // A release at 150 m/s is beyond any flume flow: the runner must stop at the next health check.
+  std::string text = block_scene;
+  text.replace(text.find("velocity_m_s = 2.7"), 18, "velocity_m_s = 150");
+  const std::string out = temp_path("diverged.h5");
+  REQUIRE(run_text(text, out, 2) == kDiverged);
+  h5::File f = h5::File::open(out, false);
+  CHECK(f.root().attr_text("status") == "diverged");
+  CHECK_THAT(f.root().attr_text("message"), Catch::Contains("runaway speed"));
+  CHECK(f.root().open_group("snapshots").children().size() > 1);
+  CHECK(!fs::exists(out + ".partial"));
 }

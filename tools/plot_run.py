@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt
 def main(run_path, png_path):
     with h5py.File(run_path, "r") as f:
         snaps = sorted(f["snapshots"].keys())
+        base_lo, base_hi = f["model/walls/lo_m"][0], f["model/walls/hi_m"][0]  # wall 0 is the base
         picks = [snaps[0], snaps[len(snaps) // 2], snaps[-1]]
         fig, ax = plt.subplots(4, 1, figsize=(10, 9))
         for a, name in zip(ax[:3], picks):
@@ -24,7 +25,7 @@ def main(run_path, png_path):
             a.set_title(f"side view, t = {g.attrs['time_s']:.2f} s")
             a.set_xlabel("x along the channel [m]")
             a.set_ylabel("z [m]")
-            a.set_aspect("equal")
+            a.set_xlim(base_lo[0] + 0.1, base_hi[0])  # the base box starts 0.1 m behind the back wall
         b = f["series/barrier"]
         ax[3].plot(b["time_s"][:], b["force_normal_n"][:], lw=0.4, label="total")
         ax[3].plot(b["time_s"][:], b["force_dynamic_n"][:], lw=0.4, label="dynamic (grains >= 0.1 m/s)")

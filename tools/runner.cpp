@@ -144,7 +144,7 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
   std::signal(SIGINT, old_int);
   std::signal(SIGTERM, old_term);
   info.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  writer.finish(series, info, model);
+  writer.finish(series, info);
   std::filesystem::remove(ckpt);
   L->info("wrote {} ({}; {:.1f} s wall, {} grains left the domain)", opt.output, info.status, info.wall_s,
           state.removed);
