@@ -58,7 +58,27 @@ LabTest load_lab_test(const std::string& path) {
     ls.y_m = *y;
     lt.sensors.push_back(ls);
   }
-  if (photo) lt.photo_shading_half_width_m = number(t, "photo", "shading_half_width_m", path);
+  if (photo) {
+    lt.photo_shading_half_width_m = number(t, "photo", "shading_half_width_m", path);
+    PhotoCircuit& c = lt.photo;
+    auto opt = [&](const char* key, double& field) {
+      if (const toml::node* n = t.at_path(std::string("photo.") + key).node()) {
+        if (auto v = n->value<double>()) field = *v;
+        else fail(path, std::string("photo.") + key, "must be a number");
+      }
+    };
+    opt("supply_v", c.supply_v);
+    opt("fixed_resistor_ohm", c.fixed_resistor_ohm);
+    opt("cell_ohm_at_10_lux", c.cell_ohm_at_10_lux);
+    opt("cell_gamma", c.cell_gamma);
+    opt("illuminance_open_lux", c.illuminance_open_lux);
+    opt("illuminance_covered_lux", c.illuminance_covered_lux);
+    opt("tau_to_light_s", c.tau_to_light_s);
+    opt("tau_to_dark_s", c.tau_to_dark_s);
+    opt("noise_v", c.noise_v);
+    c.adc_bits = int(number(t, "logger", "adc_bits", path));
+    c.adc_range_v = number(t, "logger", "adc_range_v", path);
+  }
   if (laser) lt.laser_footprint_half_width_m = number(t, "laser", "footprint_half_width_m", path);
   return lt;
 }

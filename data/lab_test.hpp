@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "sensors/ground_truth.hpp"
+#include "sensors/photo_cell.hpp"
 
 namespace flume {
 
@@ -22,6 +23,7 @@ struct LabTest {
   std::string id;
   double logger_rate_hz = 0;
   double release_time_s = 0;
+  PhotoCircuit photo;                      // [photo] and the logger's ADC; NORP12 defaults where absent
   double photo_shading_half_width_m = 0;   // [photo] shading_half_width_m
   double laser_footprint_half_width_m = 0; // [laser] footprint_half_width_m
   std::vector<LabSensor> sensors;

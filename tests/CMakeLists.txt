@@ -22,3 +22,4 @@ add_test(NAME validation_ex
          COMMAND sh -c "rm -rf ${CMAKE_CURRENT_BINARY_DIR}/validate-ex && FLUME=$<TARGET_FILE:flume> CHECK=1 ${PROJECT_SOURCE_DIR}/tools/validate_ex 3 ${CMAKE_CURRENT_BINARY_DIR}/validate-ex"
          WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(validation_ex PROPERTIES LABELS validation TIMEOUT 3600)
+flume_test(test_photo_cell test_photo_cell.cpp)
