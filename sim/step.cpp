@@ -81,15 +81,14 @@ void wall_forces(const Model& model, State& s) {
   }
 }
 
-// Sums each grain's contacts in a fixed order, adds gravity, and gives the second half kick.
-void gather_and_kick(const Model& model, State& s) {
+// Sums each grain's contacts in a fixed order, adds gravity, and kicks by h (half a step, or 0).
+void gather_and_kick(State& s, const Vec3& gravity_m_s2, double h) {
   const PairList& L = s.pairs;
   const WallPairList& W = s.wall_pairs;
-  const double h = 0.5 * model.dt_s;
   const std::int64_t n = std::int64_t(s.size());
 #pragma omp parallel for schedule(static)
   for (std::int64_t p = 0; p < n; ++p) {
-    Vec3 f = model.gravity_m_s2 / s.inv_mass_kg[p];
+    Vec3 f = gravity_m_s2 / s.inv_mass_kg[p];
     Vec3 tq = Vec3::Zero();
     const double r = s.r_m[p];
     for (std::int32_t e = L.incident_start[p]; e < L.incident_start[p + 1]; ++e) {
@@ -148,11 +147,7 @@ void compute_forces(const Model& model, State& s, StageTimes* T) {
 void initialize(const Model& model, State& s) {
   rebuild_neighbors(model, s);
   compute_forces(model, s, nullptr);
-  // Sum the forces without kicking: a zero-length half kick.
-  const std::vector<Vec3> v = s.v_m_s, w = s.w_rad_s;
-  gather_and_kick(model, s);
-  s.v_m_s = v;
-  s.w_rad_s = w;
+  gather_and_kick(s, model.gravity_m_s2, 0.0);  // sum the forces, no kick
   wall_loads(model, s);
 }
 
@@ -177,7 +172,7 @@ void step(const Model& model, State& s, StageTimes* T) {
     if (needs_rebuild(model, s, moved2)) rebuild_neighbors(model, s);
   });
   compute_forces(model, s, T);
-  timed(T ? &T->gather_s : nullptr, [&] { gather_and_kick(model, s); });
+  timed(T ? &T->gather_s : nullptr, [&] { gather_and_kick(s, model.gravity_m_s2, h); });
   timed(T ? &T->loads_s : nullptr, [&] { wall_loads(model, s); });
   if (s.step == model.settle_steps && model.release_velocity_m_s != 0) {
     for (auto& v : s.v_m_s) v.x() += model.release_velocity_m_s;
