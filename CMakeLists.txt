@@ -33,7 +33,7 @@ add_library(flume_sensors sensors/ground_truth.cpp sensors/photo_cell.cpp)
 target_link_libraries(flume_sensors PUBLIC flume_sim)
 
 # data/: HDF5 run files, XDMF sidecars, checkpoints.
-add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/lab_test.cpp)
+add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/lab_test.cpp data/instrument_io.cpp)
 target_include_directories(flume_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
 target_link_libraries(flume_data PUBLIC flume_sim flume_sensors ${HDF5_C_LIBRARIES})
 

@@ -62,6 +62,18 @@ std::vector<std::string> Group::children() const {
   return out;
 }
 
+std::vector<std::string> Group::attr_names() const {
+  std::vector<std::string> out;
+  H5Aiterate2(
+      id(), H5_INDEX_NAME, H5_ITER_INC, nullptr,
+      [](hid_t, const char* name, const H5A_info_t*, void* data) -> herr_t {
+        static_cast<std::vector<std::string>*>(data)->push_back(name);
+        return 0;
+      },
+      &out);
+  return out;
+}
+
 template <class T>
 static void write_array(const Group& g, const std::string& name, hid_t type, const T* data,
                         std::vector<hsize_t> dims, const std::string& file) {

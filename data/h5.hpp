@@ -53,6 +53,7 @@ class Group {
   bool has(const std::string& name) const;
   void remove(const std::string& name) const;
   std::vector<std::string> children() const;
+  std::vector<std::string> attr_names() const;
 
   void write(const std::string& name, const std::vector<double>& v) const;
   void write(const std::string& name, const std::vector<Vec3>& v) const;  // (n x 3)
