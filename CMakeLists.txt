@@ -29,7 +29,7 @@ target_include_directories(flume_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(flume_sim PUBLIC Eigen3::Eigen tomlplusplus::tomlplusplus spdlog::spdlog OpenMP::OpenMP_CXX)
 
 # sensors/: instruments and their ground truth; they read a State and never change it.
-add_library(flume_sensors sensors/ground_truth.cpp sensors/photo_cell.cpp)
+add_library(flume_sensors sensors/photo_cell.cpp sensors/declarations.cpp sensors/recorder.cpp sensors/arrival.cpp)
 target_link_libraries(flume_sensors PUBLIC flume_sim)
 
 # data/: HDF5 run files, XDMF sidecars, checkpoints.

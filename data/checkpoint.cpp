@@ -26,10 +26,13 @@ void write_series(const h5::Group& g, const RunSeries& s) {
   g.write("potential_j", s.potential_j);
   g.write("elastic_j", s.elastic_j);
   g.write("grains", s.grains);
-  g.write("probe_t_s", s.probe_t_s);
+  g.write("truth_t_s", s.truth.t_s);
+  std::string names;
+  for (const auto& name : s.truth.names) names += name + "\n";
+  g.write_text("truth_names", names);
   std::vector<double> flat;
-  for (const auto& v : s.probe_values) flat.insert(flat.end(), v.begin(), v.end());
-  g.write("probe_values", flat);
+  for (const auto& v : s.truth.values) flat.insert(flat.end(), v.begin(), v.end());
+  g.write("truth_values", flat);
 }
 
 void read_series(const h5::Group& g, RunSeries& s) {
@@ -42,14 +45,16 @@ void read_series(const h5::Group& g, RunSeries& s) {
   s.potential_j = g.read_doubles("potential_j");
   s.elastic_j = g.read_doubles("elastic_j");
   s.grains = g.read_doubles("grains");
-  s.probe_t_s = g.read_doubles("probe_t_s");
-  const std::vector<double> flat = g.read_doubles("probe_values");
-  const std::size_t n = s.probe_t_s.size();
-  if (flat.size() != n * s.probes.size())
-    throw h5::H5Error("the checkpoint's probes differ from this run's; refusing to resume");
-  s.probe_values.assign(s.probes.size(), {});
-  for (std::size_t k = 0; k < s.probes.size(); ++k)
-    s.probe_values[k].assign(flat.begin() + std::ptrdiff_t(k * n), flat.begin() + std::ptrdiff_t((k + 1) * n));
+  // The run's own instruments (s.truth.names, set by the caller) must be the checkpoint's.
+  std::string names;
+  for (const auto& name : s.truth.names) names += name + "\n";
+  if (g.read_text("truth_names") != names)
+    throw h5::H5Error("the checkpoint's instruments differ from this run's; refusing to resume");
+  s.truth.t_s = g.read_doubles("truth_t_s");
+  const std::vector<double> flat = g.read_doubles("truth_values");
+  const std::size_t n = s.truth.t_s.size();
+  for (std::size_t k = 0; k < s.truth.names.size(); ++k)
+    s.truth.values[k].assign(flat.begin() + std::ptrdiff_t(k * n), flat.begin() + std::ptrdiff_t((k + 1) * n));
 }
 
 }  // namespace

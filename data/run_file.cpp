@@ -5,6 +5,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "data/instrument_io.hpp"
+
 namespace flume {
 
 namespace fs = std::filesystem;
@@ -66,7 +68,8 @@ void RunWriter::snapshot(const State& s) {
   file_.flush();
 }
 
-void RunWriter::finish(const RunSeries& series, const RunInfo& info) {
+void RunWriter::finish(const RunSeries& series, const InstrumentSet& instruments, std::uint64_t seed,
+                       const RunInfo& info) {
   h5::Group& root = file_.root();
   h5::Group b = root.group("series").group("barrier");
   b.attr("note", std::string("force normal to the barrier face (+x) every step; dynamic leaves out grains "
@@ -81,20 +84,11 @@ void RunWriter::finish(const RunSeries& series, const RunInfo& info) {
   e.write("potential_j", series.potential_j);
   e.write("elastic_j", series.elastic_j);
   e.write("grains_in_domain", series.grains);
-  if (!series.probes.empty()) {
-    h5::Group pg = root.group("probes");
-    pg.attr("note", std::string("ground truth: grain centres over each photo cell's window (count), or the height "
-                                "of the highest grain centre in each laser footprint (top_m, NaN when empty)"));
-    pg.write("time_s", series.probe_t_s);
-    for (std::size_t k = 0; k < series.probes.size(); ++k) {
-      const ColumnProbe& pr = series.probes[k];
-      h5::Group g = pg.group(pr.id);
-      g.attr("kind", std::string(pr.kind == ProbeKind::ColumnCount ? "column_count" : "column_top"));
-      g.attr("x_m", pr.x_m);
-      g.attr("y_m", pr.y_m);
-      g.attr("half_width_m", pr.half_width_m);
-      g.write(pr.kind == ProbeKind::ColumnCount ? "count" : "top_m", series.probe_values[k]);
-    }
+  if (!series.truth.names.empty()) {
+    h5::Group g = root.group("instruments");
+    g.attr("logger_rate_hz", series.truth.rate_hz);
+    g.attr("release_time_s", instruments.logger.release_time_s);
+    for (const InstrumentRecord& r : emulate(instruments, series.truth, seed)) write_instrument(g, r);
   }
   root.attr("status", info.status);
   root.attr("message", info.message);

@@ -6,7 +6,8 @@
 #include <vector>
 
 #include "data/h5.hpp"
-#include "sensors/ground_truth.hpp"
+#include "sensors/instruments.hpp"
+#include "sensors/recorder.hpp"
 #include "sim/model.hpp"
 #include "sim/state.hpp"
 
@@ -18,10 +19,8 @@ struct RunSeries {
   std::vector<double> barrier_t_s, barrier_normal_n, barrier_dynamic_n;
   // Energies and the grain count in the domain, at the model's energy rate.
   std::vector<double> energy_t_s, translational_j, rotational_j, potential_j, elastic_j, grains;
-  // Ground-truth probes (see sensors/ground_truth.hpp), at the probe rate from the release.
-  std::vector<ColumnProbe> probes;
-  std::vector<double> probe_t_s;
-  std::vector<std::vector<double>> probe_values;  // [probe][sample]
+  // What the instruments see, on the logger clock from the release (sensors/recorder.hpp).
+  SampledChannels truth;
 };
 
 struct RunInfo {
@@ -39,8 +38,9 @@ class RunWriter {
   static RunWriter resume(const std::string& final_path, std::int64_t step);
 
   void snapshot(const State& state);
-  // Writes the series and the status, the XDMF sidecar, and renames the file into place.
-  void finish(const RunSeries& series, const RunInfo& info);
+  // Writes the series, the emulated instruments (their noise drawn from `seed`) and the status,
+  // the XDMF sidecar, and renames the file into place.
+  void finish(const RunSeries& series, const InstrumentSet& instruments, std::uint64_t seed, const RunInfo& info);
   static std::string partial_path(const std::string& final_path) { return final_path + ".partial"; }
 
  private:

@@ -23,6 +23,7 @@ struct LoggerDecl {
 // is the covered fraction of the square window (default) or, when shading_half_width_m > 0, 1
 // while any grain centre lies within that distance along and across, else 0 (the lab's rule).
 struct PhotoDecl {
+  std::string declaration;      // the TOML it was read from: its own table and the shared ones
   std::string id, column;
   double x_m = 0, y_m = 0;
   PhotoCircuit circuit;          // NORP12 defaults, overridden by [photo] and the logger's ADC
@@ -35,6 +36,7 @@ struct PhotoDecl {
 // (along and across) when that is declared, else the highest point of any grain over the spot
 // (a disc of spot_radius_m).
 struct LaserDecl {
+  std::string declaration;      // the TOML it was read from: its own table and the shared ones
   std::string id, column;
   double x_m = 0, y_m = 0;
   double mount_distance_mm = 300;  // head to the empty base, normal to it
@@ -47,6 +49,7 @@ struct LaserDecl {
 
 // The barrier's load cell: the force of the grains normal to the barrier face [N].
 struct LoadDecl {
+  std::string declaration;      // the TOML it was read from: its own table and the shared ones
   std::string id, column;
   double x_m = 0, y_m = 0;
   double noise_n = 0.05;
@@ -55,6 +58,7 @@ struct LoadDecl {
 // A high-speed camera, OpenCV's pinhole model: a flume-frame point X maps to the camera frame
 // as R(rvec) X + tvec, then through the intrinsics and distortion as cv::projectPoints does.
 struct CameraDecl {
+  std::string declaration;      // the TOML it was read from: its own table and the shared ones
   std::string id;
   double fps = 200;
   int width_px = 640, height_px = 480;
@@ -72,7 +76,6 @@ struct InstrumentSet {
   std::vector<LaserDecl> lasers;
   std::vector<LoadDecl> loads;
   std::vector<CameraDecl> cameras;
-  std::string declaration_toml;  // the tables they were read from, verbatim
   bool empty() const { return photo.empty() && lasers.empty() && loads.empty() && cameras.empty(); }
 };
 

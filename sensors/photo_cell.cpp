@@ -2,9 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <numbers>
-
-#include "sim/fill.hpp"  // Rng
 
 namespace flume {
 
@@ -26,10 +23,7 @@ double PhotoCell::advance(double e_lux, double dt_s) {
   return voltage_v();
 }
 
-double digitise_v(const PhotoCircuit& c, double volts, Rng& rng) {
-  // Box-Muller from the portable generator, so the noise is the same on every machine.
-  const double u1 = 1.0 - rng.uniform(), u2 = rng.uniform();
-  const double gauss = std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
+double digitise_v(const PhotoCircuit& c, double volts, double gauss) {
   const double lsb = c.adc_range_v / double(1ull << c.adc_bits);
   const double v = std::clamp(volts + c.noise_v * gauss, 0.0, c.adc_range_v - lsb);
   return std::round(v / lsb) * lsb;

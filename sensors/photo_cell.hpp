@@ -9,8 +9,6 @@
 
 namespace flume {
 
-class Rng;
-
 // Defaults: Silonex NORP12 datasheet (400 ohm at 1000 lux, 9 kohm at 10 lux, so gamma = 0.676;
 // rise 2.8 ms, decay 48 ms) and the lab's circuit of ../shared/lab-export/FORMAT.md. A test's
 // [photo] table overrides them.
@@ -44,7 +42,8 @@ class PhotoCell {
   double conductance_s_;
 };
 
-// The logger's reading of a voltage: Gaussian noise, then the ADC's clipping and quantisation.
-double digitise_v(const PhotoCircuit& circuit, double volts, Rng& rng);
+// The logger's reading of a voltage: Gaussian noise (noise_v times a standard normal number),
+// then the ADC's clipping and quantisation.
+double digitise_v(const PhotoCircuit& circuit, double volts, double standard_normal);
 
 }  // namespace flume

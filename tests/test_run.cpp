@@ -9,6 +9,7 @@
 #include <regex>
 
 #include "data/h5.hpp"
+#include "data/instrument_io.hpp"
 #include "sim/fill.hpp"
 #include "tools/runner.hpp"
 #include "support.hpp"
@@ -58,6 +59,25 @@ checkpoint_every_s = 0.05
 )";
   s += "seed = " + std::to_string(seed) + "\n";
   if (dt_s > 0) s += "[time]\ndt_s = " + std::to_string(dt_s) + "\n";
+  s += R"(
+[logger]
+rate_hz = 2000
+[[sensor]]
+id = "P1"
+kind = "photo"
+x_m = 0.2
+y_m = 0.05
+[[sensor]]
+id = "L1"
+kind = "laser"
+x_m = 0.35
+y_m = 0.05
+[[sensor]]
+id = "F1"
+kind = "load"
+x_m = 0.45
+y_m = 0.05
+)";
   return s;
 }
 
@@ -66,6 +86,7 @@ struct Final {
   std::vector<std::uint32_t> id;
   std::vector<double> barrier;
   std::string status;
+  std::vector<std::vector<double>> instruments;  // values, then truth, of each
 };
 
 Final read_final(const std::string& path) {
@@ -73,9 +94,15 @@ Final read_final(const std::string& path) {
   h5::Group snaps = f.root().open_group("snapshots");
   auto names = snaps.children();
   h5::Group last = snaps.open_group(names.back());
-  return {last.read_vec3("position_m"), last.read_vec3("velocity_m_s"), last.read_uint32("id"),
-          f.root().open_group("series").open_group("barrier").read_doubles("force_normal_n"),
-          f.root().attr_text("status")};
+  Final out{last.read_vec3("position_m"), last.read_vec3("velocity_m_s"), last.read_uint32("id"),
+            f.root().open_group("series").open_group("barrier").read_doubles("force_normal_n"),
+            f.root().attr_text("status"), {}};
+  if (f.root().has("instruments"))
+    for (const InstrumentRecord& r : read_instruments(f.root().open_group("instruments"))) {
+      out.instruments.push_back(r.values);
+      for (const auto& [name, v] : r.truth) out.instruments.push_back(v);
+    }
+  return out;
 }
 
 std::string temp_path(const std::string& name) {
@@ -106,6 +133,7 @@ TEST_CASE("the same scene, seed and threads give bit-identical runs", "[run][det
   CHECK(a.x == b.x);
   CHECK(a.v == b.v);
   CHECK(a.barrier == b.barrier);
+  CHECK(a.instruments == b.instruments);
   // The barrier was really hit, so the comparison covers contacts with walls and grains.
   CHECK(*std::max_element(a.barrier.begin(), a.barrier.end()) > 0);
 
@@ -135,6 +163,7 @@ TEST_CASE("an interrupted run resumes to the same bits", "[run][resume]") {
   CHECK(a.x == b.x);
   CHECK(a.v == b.v);
   CHECK(a.barrier == b.barrier);
+  CHECK(a.instruments == b.instruments);  // the recorded truth is checkpointed; the noise is counter-based
   CHECK(!fs::exists(checkpoint_path(cut)));
 
   SECTION("a checkpoint of another scene is refused") {
@@ -169,6 +198,25 @@ TEST_CASE("the run file holds the scene, snapshots and series", "[run][output]")
     CHECK(n == std::stoul(m[1]));
   }
   CHECK(items == 26 * 5);
+  // One group per instrument: time on the logger clock, values, unit, declaration and truth.
+  const std::vector<InstrumentRecord> inst = read_instruments(f.root().open_group("instruments"));
+  REQUIRE(inst.size() == 3);
+  for (const InstrumentRecord& r : inst) {
+    INFO(r.id);
+    CHECK(r.time_s.size() == std::size_t(std::llround(0.4 * 2000)) + 1);
+    CHECK(r.values.size() == r.time_s.size());
+    CHECK(r.time_s[1] == 1.0 / 2000);
+    CHECK(r.unit == (r.kind == "photo" ? "V" : r.kind == "laser" ? "mm" : "N"));
+    CHECK_THAT(r.declaration, Catch::Contains("id = '" + r.id + "'"));
+    REQUIRE(!r.truth.empty());
+    for (const auto& [name, v] : r.truth) CHECK(v.size() == r.time_s.size());
+  }
+  // The load cell's truth is the barrier load of the series, at the logger's ticks.
+  const std::vector<double>& load = inst[0].truth[0].second;
+  REQUIRE(inst[0].kind == "load");
+  const std::vector<double> every_step = b.read_doubles("force_normal_n");
+  const std::size_t per_tick = std::size_t(std::llround(1.0 / (2000 * m.dt_s)));
+  CHECK(load[100] == every_step[100 * per_tick]);
 }
 
 namespace {

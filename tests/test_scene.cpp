@@ -159,7 +159,7 @@ TEST_CASE("the minimal scene is valid: it compiles with the documented defaults 
 
 TEST_CASE("unknown keys are refused at the top level and in every table", "[scene][strict]") {
   CHECK_REFUSED("colour = \"red\"\n" + kValid, "colour", "unknown key");
-  CHECK_REFUSED(kValid + "\n[camera]\nfps = 30\n", "camera", "unknown key");
+  CHECK_REFUSED(kValid + "\n[cameras]\nfps = 30\n", "cameras", "unknown key");
   CHECK_REFUSED(adding(kValid, "[flume]", "lenght_m = 1.0"), "flume.lenght_m", "unknown key");
   CHECK_REFUSED(adding(kValid, "[gate]", "x_m = 0.0"), "gate.x_m", "unknown key");
   CHECK_REFUSED(adding(kValid, "[[baffle_row]]", "widht_m = 0.02"), "baffle_row[0].widht_m", "unknown key");

@@ -7,6 +7,8 @@
 
 #include "data/h5.hpp"
 #include "data/lab_test.hpp"
+#include "sensors/declarations.hpp"
+#include "sensors/recorder.hpp"
 #include "sim/model.hpp"
 #include "tools/bench_dem.hpp"
 #include "tools/runner.hpp"
@@ -33,6 +35,10 @@ int check(const std::string& path) {
   std::printf("  walls            ");
   for (const auto& w : m.walls) std::printf(" %s", w.name.c_str());
   std::printf("\n");
+  const InstrumentSet inst = parse_instruments(scene.text, scene.source, true);
+  const InstrumentSampler sampler(inst, m);  // checks that they fit the flume
+  std::printf("  instruments       %zu photo cells, %zu lasers, %zu load cells, %zu cameras\n", inst.photo.size(),
+              inst.lasers.size(), inst.loads.size(), inst.cameras.size());
   return kOk;
 }
 
@@ -57,10 +63,10 @@ int main(int argc, char** argv) {
   run->add_flag("-q,--quiet", quiet, "no progress lines");
   std::int64_t seed = -1;
   run->add_option("--seed", seed, "override the scene's packing seed (for ensembles)");
-  std::string probes_from;
-  run->add_option("--probes", probes_from,
-                  "record the ground truth behind a lab test's photo cells and lasers (its test.toml),\n"
-                  "at its logger rate, into /probes of the run file")
+  std::string instruments_from;
+  run->add_option("--instruments", instruments_from,
+                  "emulate a lab test's instruments (its test.toml: logger, photo cells, lasers, load\n"
+                  "cell, cameras) instead of the scene's own; written to /instruments of the run file")
       ->check(CLI::ExistingFile);
 
   std::string check_path;
@@ -94,11 +100,7 @@ int main(int argc, char** argv) {
       ropt.progress = !quiet;
       Scene scene = scene_from(scene_path);
       if (seed >= 0) scene.run.seed = std::uint64_t(seed);
-      if (!probes_from.empty()) {
-        const LabTest test = load_lab_test(probes_from);
-        ropt.probes = truth_probes(test);
-        ropt.probe_hz = test.logger_rate_hz;
-      }
+      if (!instruments_from.empty()) ropt.instruments = load_lab_test(instruments_from).instruments;
       return run_scene(scene, ropt);
     }
     if (*chk) return check(check_path);

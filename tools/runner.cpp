@@ -12,6 +12,8 @@
 
 #include "data/checkpoint.hpp"
 #include "data/run_file.hpp"
+#include "sensors/declarations.hpp"
+#include "sensors/recorder.hpp"
 #include "sim/diagnostics.hpp"
 #include "sim/fill.hpp"
 #include "sim/step.hpp"
@@ -57,10 +59,17 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
   for (std::size_t r = 0; r < model.transverse_blockage.size(); ++r)
     L->info("baffle row {}: transverse blockage Tb = {:.1f} %", r, 100.0 * model.transverse_blockage[r]);
 
+  const InstrumentSet instruments =
+      opt.instruments ? *opt.instruments : parse_instruments(scene.text, scene.source, true);
+  const InstrumentSampler sampler(instruments, model);
+  if (!instruments.empty())
+    L->info("instruments: {} photo cells, {} lasers, {} load cells, {} cameras; logger at {:g} Hz",
+            instruments.photo.size(), instruments.lasers.size(), instruments.loads.size(),
+            instruments.cameras.size(), instruments.logger.rate_hz);
+
   State state;
   RunSeries series;
-  series.probes = opt.probes;
-  series.probe_values.assign(opt.probes.size(), {});
+  series.truth = sampler.make_channels();
   RunWriter writer;
   const std::string ckpt = checkpoint_path(opt.output);
   if (opt.resume) {
@@ -78,7 +87,6 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
 
   const std::int64_t snap_every = every_steps(model.snapshot_hz, model.dt_s);
   const std::int64_t energy_every = every_steps(model.energy_hz, model.dt_s);
-  const std::int64_t probe_every = opt.probes.empty() ? 0 : every_steps(opt.probe_hz, model.dt_s);
   const std::int64_t ckpt_every = std::max<std::int64_t>(1, std::llround(model.checkpoint_every_s / model.dt_s));
   constexpr std::int64_t health_every = 500;
 
@@ -98,11 +106,7 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
       series.barrier_normal_n.push_back(state.loads.barrier_normal_n);
       series.barrier_dynamic_n.push_back(state.loads.barrier_dynamic_n);
     }
-    if (probe_every && state.t_s >= 0 && (state.step - model.settle_steps) % probe_every == 0) {
-      const std::vector<double> v = sample_probes(opt.probes, state);
-      series.probe_t_s.push_back(state.t_s);
-      for (std::size_t k = 0; k < v.size(); ++k) series.probe_values[k].push_back(v[k]);
-    }
+    sampler.observe(state, model.dt_s, series.truth);
     if (energy_every && state.step % energy_every == 0) {
       const Energy e = energy(model, state);
       series.energy_t_s.push_back(state.t_s);
@@ -144,7 +148,7 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
   std::signal(SIGINT, old_int);
   std::signal(SIGTERM, old_term);
   info.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  writer.finish(series, info);
+  writer.finish(series, instruments, model.seed, info);
   std::filesystem::remove(ckpt);
   L->info("wrote {} ({}; {:.1f} s wall, {} grains left the domain)", opt.output, info.status, info.wall_s,
           state.removed);

@@ -3,9 +3,10 @@
 // records the series, writes snapshots and checkpoints, shows progress, and stops cleanly on a
 // divergence or an interrupt (Ctrl-C), from which --resume continues bit for bit.
 #include <cstdint>
+#include <optional>
 #include <string>
 
-#include "sensors/ground_truth.hpp"
+#include "sensors/instruments.hpp"
 #include "sim/scene.hpp"
 
 namespace flume {
@@ -26,8 +27,9 @@ struct RunOptions {
   int threads = 0;                  // 0: OpenMP's default
   bool progress = true;
   std::int64_t stop_after_steps = -1;  // stop as if interrupted at this step (for tests)
-  std::vector<ColumnProbe> probes;  // ground-truth probes sampled from the release on
-  double probe_hz = 0;
+  // Instruments taken from a lab test (flume run --instruments TEST.toml); when absent, the
+  // scene's own declarations are used.
+  std::optional<InstrumentSet> instruments;
 };
 
 // Returns an Exit code; scene and file errors propagate as exceptions (SceneError, H5Error).

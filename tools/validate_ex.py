@@ -4,7 +4,7 @@
 Usage: validate_ex.py REF_DIR1 REF_DIR2 -- RUN1.h5 RUN2.h5 ... [--json OUT.json] [--check]
 
 Each REF_DIR holds reference-probes.csv (../shared/lab-examples/EX, EX2). Each run file must have
-been made with `flume run data/scenes/ex.toml --probes .../EX/test.toml --seed N`.
+been made with `flume run data/scenes/ex.toml --instruments .../EX/test.toml --seed N`.
 
 Front arrival at a cell: the first sample from which the cell stays covered (at least one grain
 centre over its window) for 5 ms, so a lone bouncing grain ahead of the flow does not count.
@@ -56,10 +56,12 @@ def read_reference(folder):
 
 def read_run(path):
     with h5py.File(path, "r") as f:
-        g = f["probes"]
-        t = g["time_s"][:]
-        cells = {k: g[k]["count"][:] > 0 for k in g if isinstance(g[k], h5py.Group) and "count" in g[k]}
-        lasers = {k: g[k]["top_m"][:] for k in g if isinstance(g[k], h5py.Group) and "top_m" in g[k]}
+        g = f["instruments"]  # the ground truth beside each emulated instrument (data/FORMAT.md)
+        kind = {k: str(g[k].attrs["kind"], "utf-8") if isinstance(g[k].attrs["kind"], bytes) else g[k].attrs["kind"]
+                for k in g}
+        t = next(g[k]["time_s"][:] for k in g)
+        cells = {k: g[k]["truth/count"][:] > 0 for k in g if kind[k] == "photo"}
+        lasers = {k: g[k]["truth/top_centre_m"][:] for k in g if kind[k] == "laser"}
     return t, cells, lasers
 
 

@@ -1,0 +1,52 @@
+#pragma once
+// The instruments in a run. During the run, InstrumentSampler reads the State on the logger
+// clock (k / rate_hz from the release, at the step nearest each tick; not interpolated from
+// snapshots) and records what each instrument sees: the ground truth. After the run, emulate()
+// passes that truth through each instrument's model (the photo cell's lags and ADC, the laser's
+// update, resolution and noise, the load cell's noise) into the signals a logger would record.
+// Keeping the recorded truth as the only in-run state makes resuming exact: the truth is
+// checkpointed, and the instrument models are causal and use counter-based noise.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "sensors/instruments.hpp"
+#include "sensors/record.hpp"
+#include "sim/state.hpp"
+
+namespace flume {
+
+// Named channels on one evenly sampled clock.
+struct SampledChannels {
+  double rate_hz = 0;
+  std::vector<std::string> names;
+  std::vector<double> t_s;
+  std::vector<std::vector<double>> values;  // [channel][sample]
+  const std::vector<double>& channel(const std::string& name) const;  // throws when missing
+};
+
+class InstrumentSampler {
+ public:
+  // Throws SceneError when a declaration does not fit the model (a load cell without a barrier).
+  InstrumentSampler(const InstrumentSet& set, const Model& model);
+  // The channels, still empty: per photo cell <id>/shade (0..1) and <id>/count; per laser
+  // <id>/surface_m (the highest surface it sees; 0 = bare base) and <id>/top_centre_m (NaN: none);
+  // per load cell <id>/force_normal_n and <id>/force_dynamic_n.
+  SampledChannels make_channels() const;
+  // Samples every channel if the next logger tick falls within this step (state.t_s >= tick - dt/2).
+  void observe(const State& state, double dt_s, SampledChannels& truth) const;
+
+ private:
+  std::vector<double> sample(const State& state) const;
+  const InstrumentSet& set_;
+  int barrier_ = -1;
+};
+
+// The logged signals: one record per photo cell (V), laser (mm from the head) and load cell (N),
+// with the ground truth beside each. `seed` draws the noise (sensors/noise.hpp).
+std::vector<InstrumentRecord> emulate(const InstrumentSet& set, const SampledChannels& truth, std::uint64_t seed);
+
+// The covered fraction of a photo cell's square window, from grain discs seen from above.
+double window_shade(const PhotoDecl& cell, const State& state);
+
+}  // namespace flume
