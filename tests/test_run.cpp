@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 #include <omp.h>
 
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <regex>
@@ -105,6 +106,15 @@ Final read_final(const std::string& path) {
   return out;
 }
 
+// Equal to the bit (NaN, "no grain under the laser", equals itself here).
+bool same_bits(const std::vector<std::vector<double>>& a, const std::vector<std::vector<double>>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t k = 0; k < a.size(); ++k)
+    if (a[k].size() != b[k].size() || std::memcmp(a[k].data(), b[k].data(), a[k].size() * sizeof(double)) != 0)
+      return false;
+  return true;
+}
+
 std::string temp_path(const std::string& name) {
   fs::path dir = fs::temp_directory_path() / "flume-test-run";
   fs::create_directories(dir);
@@ -133,7 +143,7 @@ TEST_CASE("the same scene, seed and threads give bit-identical runs", "[run][det
   CHECK(a.x == b.x);
   CHECK(a.v == b.v);
   CHECK(a.barrier == b.barrier);
-  CHECK(a.instruments == b.instruments);
+  CHECK(same_bits(a.instruments, b.instruments));
   // The barrier was really hit, so the comparison covers contacts with walls and grains.
   CHECK(*std::max_element(a.barrier.begin(), a.barrier.end()) > 0);
 
@@ -163,7 +173,7 @@ TEST_CASE("an interrupted run resumes to the same bits", "[run][resume]") {
   CHECK(a.x == b.x);
   CHECK(a.v == b.v);
   CHECK(a.barrier == b.barrier);
-  CHECK(a.instruments == b.instruments);  // the recorded truth is checkpointed; the noise is counter-based
+  CHECK(same_bits(a.instruments, b.instruments));  // the recorded truth is checkpointed; the noise is counter-based
   CHECK(!fs::exists(checkpoint_path(cut)));
 
   SECTION("a checkpoint of another scene is refused") {
