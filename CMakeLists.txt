@@ -33,7 +33,7 @@ add_library(flume_sensors sensors/photo_cell.cpp sensors/declarations.cpp sensor
 target_link_libraries(flume_sensors PUBLIC flume_sim)
 
 # data/: HDF5 run files, XDMF sidecars, checkpoints.
-add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/lab_test.cpp data/instrument_io.cpp)
+add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/lab_test.cpp data/instrument_io.cpp data/replay_scene.cpp data/compare.cpp)
 target_include_directories(flume_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
 target_link_libraries(flume_data PUBLIC flume_sim flume_sensors ${HDF5_C_LIBRARIES})
 
@@ -44,7 +44,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS data/scenes/demo.
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/tools/liggghts/bench_bed.in.template LIGGGHTS_TEMPLATE)
 configure_file(tools/liggghts_template.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/liggghts_template.cpp @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS tools/liggghts/bench_bed.in.template)
-add_library(flume_tools tools/runner.cpp tools/bench_dem.cpp
+add_library(flume_tools tools/runner.cpp tools/bench_dem.cpp tools/replay.cpp tools/svg_plot.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/default_scene.cpp ${CMAKE_CURRENT_BINARY_DIR}/liggghts_template.cpp)
 target_include_directories(flume_tools PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(flume_tools PUBLIC flume_data CLI11::CLI11)

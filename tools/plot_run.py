@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Plots a flume-twin run file: side views of three snapshots and the barrier load.
+"""Plots a flume-twin run file: side views of three snapshots and the barrier load (OUT.png) and,
+when the run has instruments, their signals beside the ground truth (OUT-signals.png).
 
 Usage: plot_run.py RUN.h5 OUT.png   (needs Debian's python3-h5py and python3-matplotlib)
 """
@@ -34,6 +35,45 @@ def main(run_path, png_path):
         ax[3].legend()
         fig.tight_layout()
         fig.savefig(png_path, dpi=90)
+        if "instruments" in f:
+            plot_signals(f["instruments"], png_path.removesuffix(".png") + "-signals.png")
+
+
+def text(v):
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
+def plot_signals(inst, png_path):
+    """Photo cells (V), lasers (depth, mm) and load cells (N), each emulated signal over its truth."""
+    kinds = {k: text(inst[k].attrs["kind"]) for k in inst}
+    rows = [kind for kind in ("photo", "laser", "load") if kind in kinds.values()]
+    fig, ax = plt.subplots(len(rows), 1, figsize=(10, 3 * len(rows)), squeeze=False)
+    for a, kind in zip(ax[:, 0], rows):
+        for k in sorted(k for k in inst if kinds[k] == kind):
+            g = inst[k]
+            t = g["time_s"][:]
+            if kind == "photo":
+                line, = a.plot(t, g["values"][:], lw=0.6, label=f"{k} (x = {g.attrs['x_m']:.2f} m)")
+                front = g["truth"].attrs["front_arrival_s"]
+                if front == front:  # not NaN
+                    a.axvline(front, color=line.get_color(), ls=":", lw=0.8)
+                a.set_ylabel("photo cell [V]")
+                a.set_title("photo cells: emulated voltage; dotted, the true front over each cell")
+            elif kind == "laser":
+                line, = a.plot(t, g["depth_mm"][:], lw=0.6, label=f"{k} depth (x = {g.attrs['x_m']:.2f} m)")
+                a.plot(t, 1e3 * g["truth/surface_m"][:], color=line.get_color(), lw=0.6, ls="--", alpha=0.6,
+                       label=f"{k} true surface")
+                a.set_ylabel("flow depth [mm]")
+                a.set_title("laser gauges: emulated depth (resolution, update rate, noise) and the true surface")
+            else:
+                a.plot(t, g["values"][:], lw=0.4, label=f"{k} load cell")
+                a.plot(t, g["truth/force_normal_n"][:], lw=0.6, label=f"{k} true barrier load")
+                a.set_ylabel("barrier load [N]")
+                a.set_title("barrier load cell")
+        a.set_xlabel("time since release [s]")
+        a.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=90)
 
 
 if __name__ == "__main__":
