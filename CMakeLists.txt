@@ -18,6 +18,7 @@ find_package(tomlplusplus REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(Catch2 2 REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
@@ -29,8 +30,10 @@ target_include_directories(flume_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(flume_sim PUBLIC Eigen3::Eigen tomlplusplus::tomlplusplus spdlog::spdlog OpenMP::OpenMP_CXX)
 
 # sensors/: instruments and their ground truth; they read a State and never change it.
-add_library(flume_sensors sensors/ground_truth.cpp sensors/photo_cell.cpp)
-target_link_libraries(flume_sensors PUBLIC flume_sim)
+add_library(flume_sensors sensors/ground_truth.cpp sensors/photo_cell.cpp sensors/camera.cpp)
+# sqrt without errno (results unchanged, NaN kept): lets the camera's per-grain loop vectorise.
+set_source_files_properties(sensors/camera.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)
+target_link_libraries(flume_sensors PUBLIC flume_sim ${OpenCV_LIBS})
 
 # data/: HDF5 run files, XDMF sidecars, checkpoints.
 add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/lab_test.cpp data/instrument_io.cpp)

@@ -23,3 +23,4 @@ add_test(NAME validation_ex
          WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(validation_ex PROPERTIES LABELS validation TIMEOUT 3600)
 flume_test(test_photo_cell test_photo_cell.cpp)
+flume_test(test_camera test_camera.cpp)
