@@ -47,7 +47,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS data/scenes/demo.
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/tools/liggghts/bench_bed.in.template LIGGGHTS_TEMPLATE)
 configure_file(tools/liggghts_template.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/liggghts_template.cpp @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS tools/liggghts/bench_bed.in.template)
-add_library(flume_tools tools/runner.cpp tools/bench_dem.cpp
+add_library(flume_tools tools/runner.cpp tools/bench_dem.cpp tools/bench_render.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/default_scene.cpp ${CMAKE_CURRENT_BINARY_DIR}/liggghts_template.cpp)
 target_include_directories(flume_tools PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(flume_tools PUBLIC flume_data CLI11::CLI11)

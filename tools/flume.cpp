@@ -9,6 +9,7 @@
 #include "data/lab_test.hpp"
 #include "sim/model.hpp"
 #include "tools/bench_dem.hpp"
+#include "tools/bench_render.hpp"
 #include "tools/runner.hpp"
 
 using namespace flume;
@@ -81,6 +82,17 @@ int main(int argc, char** argv) {
   bool no_lig = false;
   bdem->add_flag("--no-liggghts", no_lig, "time this engine only");
   bdem->add_flag("--json", bopt.json, "print one JSON object");
+  BenchRenderOptions bropt;
+  CLI::App* brender = bench->add_subcommand("render", "Render frames of the synthetic side camera (640 x 480, blur and noise) of a\n"
+                                                      "dense flowing layer of 5 mm grains in the 5 m flume, on one thread.");
+  brender->add_option("-n,--particles", bropt.particles, "grains in the layer")->capture_default_str()->check(CLI::Range(1, 10000000));
+  brender->add_option("-f,--frames", bropt.frames, "frames per timed run")->capture_default_str()->check(CLI::Range(1, 1000000));
+  brender->add_option("-r,--repeats", bropt.repeats, "timed runs (median reported)")->capture_default_str()->check(CLI::Range(1, 1000));
+  brender->add_option("--exposure", bropt.exposure_s, "exposure [s], up to a frame (1/200 s); longer blurs more")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0 / 200));
+  brender->add_option("--png", bropt.png, "write one frame to this PNG file");
+  brender->add_flag("--json", bropt.json, "print one JSON object");
 
   try {
     app.parse(argc, argv);
@@ -110,6 +122,7 @@ int main(int argc, char** argv) {
       bopt.liggghts = !no_lig;
       return bench_dem(bopt);
     }
+    if (*brender) return bench_render(bropt);
   } catch (const SceneError& e) {
     std::cerr << "flume: invalid scene: " << e.what() << "\n";
     return kBadInput;

@@ -1,0 +1,19 @@
+#pragma once
+// `flume bench render`: the synthetic high-speed camera (sensors/camera) rendering a dense
+// flowing layer in the lab's 5 m x 0.2 m flume, seen whole from the side, on one thread.
+#include <string>
+
+namespace flume {
+
+struct BenchRenderOptions {
+  int particles = 65000;
+  int frames = 200;          // rendered per timed run
+  int repeats = 5;           // timed runs; the median is reported
+  double exposure_s = 0.001; // the lab's; longer exposures blur more and cost more sub-frames
+  std::string png;           // if set, one frame is written there
+  bool json = false;
+};
+
+int bench_render(const BenchRenderOptions& options);
+
+}  // namespace flume
