@@ -18,6 +18,7 @@ find_package(tomlplusplus REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(Catch2 2 REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
@@ -29,11 +30,15 @@ target_include_directories(flume_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(flume_sim PUBLIC Eigen3::Eigen tomlplusplus::tomlplusplus spdlog::spdlog OpenMP::OpenMP_CXX)
 
 # sensors/: instruments and their ground truth; they read a State and never change it.
-add_library(flume_sensors sensors/photo_cell.cpp sensors/declarations.cpp sensors/recorder.cpp sensors/arrival.cpp)
-target_link_libraries(flume_sensors PUBLIC flume_sim)
+add_library(flume_sensors sensors/photo_cell.cpp sensors/declarations.cpp sensors/recorder.cpp sensors/arrival.cpp
+  sensors/camera.cpp sensors/camera_sampler.cpp)
+# sqrt without errno (results unchanged, NaN kept): lets the camera's per-grain loop vectorise.
+set_source_files_properties(sensors/camera.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)
+target_link_libraries(flume_sensors PUBLIC flume_sim ${OpenCV_LIBS})
 
 # data/: HDF5 run files, XDMF sidecars, checkpoints.
-add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/lab_test.cpp data/instrument_io.cpp data/replay_scene.cpp data/compare.cpp)
+add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/lab_test.cpp data/instrument_io.cpp data/replay_scene.cpp data/compare.cpp
+  data/frames.cpp)
 target_include_directories(flume_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
 target_link_libraries(flume_data PUBLIC flume_sim flume_sensors ${HDF5_C_LIBRARIES})
 
@@ -44,7 +49,8 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS data/scenes/demo.
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/tools/liggghts/bench_bed.in.template LIGGGHTS_TEMPLATE)
 configure_file(tools/liggghts_template.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/liggghts_template.cpp @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS tools/liggghts/bench_bed.in.template)
-add_library(flume_tools tools/runner.cpp tools/bench_dem.cpp tools/replay.cpp tools/svg_plot.cpp
+add_library(flume_tools tools/runner.cpp tools/bench_dem.cpp tools/bench_render.cpp tools/replay.cpp tools/svg_plot.cpp
+  tools/render.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/default_scene.cpp ${CMAKE_CURRENT_BINARY_DIR}/liggghts_template.cpp)
 target_include_directories(flume_tools PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(flume_tools PUBLIC flume_data CLI11::CLI11)

@@ -33,6 +33,12 @@ void write_series(const h5::Group& g, const RunSeries& s) {
   std::vector<double> flat;
   for (const auto& v : s.truth.values) flat.insert(flat.end(), v.begin(), v.end());
   g.write("truth_values", flat);
+  for (const CameraSeries& c : s.cameras) {
+    h5::Group cg = g.group("camera_" + c.id);
+    cg.write("t_s", c.t_s);
+    cg.write("velocity_px_s", c.velocity_px_s);
+    cg.write("coverage", c.coverage);
+  }
 }
 
 void read_series(const h5::Group& g, RunSeries& s) {
@@ -55,6 +61,14 @@ void read_series(const h5::Group& g, RunSeries& s) {
   const std::size_t n = s.truth.t_s.size();
   for (std::size_t k = 0; k < s.truth.names.size(); ++k)
     s.truth.values[k].assign(flat.begin() + std::ptrdiff_t(k * n), flat.begin() + std::ptrdiff_t((k + 1) * n));
+  for (CameraSeries& c : s.cameras) {  // the run's cameras, set by the caller
+    if (!g.has("camera_" + c.id))
+      throw h5::H5Error("the checkpoint has no camera '" + c.id + "'; refusing to resume");
+    const h5::Group cg = g.open_group("camera_" + c.id);
+    c.t_s = cg.read_doubles("t_s");
+    c.velocity_px_s = cg.read_doubles("velocity_px_s");
+    c.coverage = cg.read_doubles("coverage");
+  }
 }
 
 }  // namespace

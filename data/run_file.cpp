@@ -90,9 +90,13 @@ void RunWriter::finish(const RunSeries& series, const InstrumentSet& instruments
     g.attr("release_time_s", instruments.logger.release_time_s);
     for (const InstrumentRecord& r : emulate(instruments, series.truth, seed)) write_instrument(g, r);
   }
+  for (std::size_t c = 0; c < series.cameras.size(); ++c)
+    write_instrument(root.group("instruments"), camera_record(instruments.cameras[c], series.cameras[c]));
   root.attr("status", info.status);
   root.attr("message", info.message);
   root.attr("wall_s", info.wall_s);
+  root.attr("dem_wall_s", info.dem_wall_s);
+  root.attr("instruments_wall_s", info.instruments_wall_s);
   root.attr("threads", std::int64_t(info.threads));
   file_.close();
   std::error_code ec;

@@ -7,6 +7,7 @@
 
 #include "data/h5.hpp"
 #include "sensors/instruments.hpp"
+#include "sensors/camera_sampler.hpp"
 #include "sensors/recorder.hpp"
 #include "sim/model.hpp"
 #include "sim/state.hpp"
@@ -21,6 +22,8 @@ struct RunSeries {
   std::vector<double> energy_t_s, translational_j, rotational_j, potential_j, elastic_j, grains;
   // What the instruments see, on the logger clock from the release (sensors/recorder.hpp).
   SampledChannels truth;
+  // What the cameras saw (their frames go to RUN.frames/ as they are made).
+  std::vector<CameraSeries> cameras;
 };
 
 struct RunInfo {
@@ -28,6 +31,8 @@ struct RunInfo {
   std::string message;  // why, when diverged
   double wall_s = 0;
   int threads = 1;
+  double dem_wall_s = 0;          // in step() (this session, when resumed)
+  double instruments_wall_s = 0;  // sampling the instruments and rendering the cameras
 };
 
 class RunWriter {

@@ -11,7 +11,9 @@
 #include <filesystem>
 
 #include "data/checkpoint.hpp"
+#include "data/frames.hpp"
 #include "data/run_file.hpp"
+#include "sensors/camera_sampler.hpp"
 #include "sensors/declarations.hpp"
 #include "sensors/recorder.hpp"
 #include "sim/diagnostics.hpp"
@@ -68,8 +70,14 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
             instruments.cameras.size(), instruments.logger.rate_hz);
 
   State state;
+  CameraSampler cameras(instruments.cameras, model);
   RunSeries series;
   series.truth = sampler.make_channels();
+  series.cameras = cameras.make_series();
+  const std::string frames_dir = opt.output + ".frames";
+  const FrameSink to_disk = [&](const std::string& camera, std::int64_t k, const cv::Mat& image) {
+    write_frame_png(frames_dir, camera, k, image);
+  };
   RunWriter writer;
   const std::string ckpt = checkpoint_path(opt.output);
   if (opt.resume) {
@@ -100,13 +108,18 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
   int code = kOk;
 
   while (state.step < total) {
+    const double dem_t0 = omp_get_wtime();
     step(model, state);
+    const double dem_t1 = omp_get_wtime();
+    info.dem_wall_s += dem_t1 - dem_t0;
     if (state.t_s >= 0) {
       series.barrier_t_s.push_back(state.t_s);
       series.barrier_normal_n.push_back(state.loads.barrier_normal_n);
       series.barrier_dynamic_n.push_back(state.loads.barrier_dynamic_n);
     }
     sampler.observe(state, model.dt_s, series.truth);
+    cameras.observe(state, model.dt_s, model.seed, series.cameras, to_disk);
+    info.instruments_wall_s += omp_get_wtime() - dem_t1;
     if (energy_every && state.step % energy_every == 0) {
       const Energy e = energy(model, state);
       series.energy_t_s.push_back(state.t_s);
@@ -149,7 +162,14 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
   std::signal(SIGTERM, old_term);
   info.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   writer.finish(series, instruments, model.seed, info);
+  for (const CameraDecl& c : instruments.cameras) {
+    const int frames = write_frames_avi(frames_dir, c.id, c.fps);
+    L->info("camera {}: {} frames in {}/{}/ and {}/{}.avi", c.id, frames, frames_dir, c.id, frames_dir, c.id);
+  }
   std::filesystem::remove(ckpt);
+  if (!instruments.empty())
+    L->info("instruments: {:.2f} s, {:.2f} % of the DEM's {:.1f} s", info.instruments_wall_s,
+            100.0 * info.instruments_wall_s / info.dem_wall_s, info.dem_wall_s);
   L->info("wrote {} ({}; {:.1f} s wall, {} grains left the domain)", opt.output, info.status, info.wall_s,
           state.removed);
   return code;

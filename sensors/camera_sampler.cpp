@@ -1,0 +1,56 @@
+#include "sensors/camera_sampler.hpp"
+
+namespace flume {
+
+CameraSampler::CameraSampler(const std::vector<CameraDecl>& cameras, const Model& model) {
+  for (const CameraDecl& c : cameras) renderers_.emplace_back(c, model);
+}
+
+std::vector<CameraSeries> CameraSampler::make_series() const {
+  std::vector<CameraSeries> out;
+  for (const CameraRenderer& r : renderers_) {
+    CameraSeries s;
+    s.id = r.decl().id;
+    s.cell_px = CameraFrame{}.truth_cell_px;
+    s.grid_width = (r.decl().width_px + s.cell_px - 1) / s.cell_px;
+    s.grid_height = (r.decl().height_px + s.cell_px - 1) / s.cell_px;
+    out.push_back(s);
+  }
+  return out;
+}
+
+void CameraSampler::observe(const State& state, double dt_s, std::uint64_t seed, std::vector<CameraSeries>& series,
+                            const FrameSink& sink) {
+  if (state.t_s < 0) return;
+  for (std::size_t c = 0; c < renderers_.size(); ++c) {
+    CameraSeries& s = series[c];
+    const auto k = std::int64_t(s.t_s.size());
+    const double tick_s = double(k) / renderers_[c].decl().fps;
+    if (state.t_s < tick_s - 0.5 * dt_s) continue;
+    renderers_[c].render(state, k, seed, frame_);
+    sink(s.id, k, frame_.image);
+    s.t_s.push_back(tick_s);
+    const cv::Mat& v = frame_.truth_velocity_px_s;
+    const cv::Mat& f = frame_.truth_coverage;
+    for (int i = 0; i < v.rows; ++i)
+      for (int j = 0; j < v.cols; ++j) {
+        const cv::Vec2f u = v.at<cv::Vec2f>(i, j);
+        s.velocity_px_s.push_back(u[0]);
+        s.velocity_px_s.push_back(u[1]);
+        s.coverage.push_back(f.at<float>(i, j));
+      }
+  }
+}
+
+InstrumentRecord camera_record(const CameraDecl& decl, const CameraSeries& s) {
+  InstrumentRecord r;
+  r.id = decl.id, r.kind = "camera", r.unit = "frame", r.column = "", r.declaration = decl.declaration;
+  r.time_s = s.t_s;
+  for (std::size_t k = 0; k < s.t_s.size(); ++k) r.values.push_back(double(k));
+  r.truth = {{"velocity_px_s", s.velocity_px_s}, {"coverage", s.coverage}};
+  r.truth_values = {{"grid_width", double(s.grid_width)}, {"grid_height", double(s.grid_height)},
+                    {"cell_px", double(s.cell_px)}};
+  return r;
+}
+
+}  // namespace flume
