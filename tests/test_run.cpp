@@ -12,6 +12,9 @@
 #include "data/h5.hpp"
 #include "data/instrument_io.hpp"
 #include "sim/fill.hpp"
+#include <opencv2/imgcodecs.hpp>
+
+#include "tools/render.hpp"
 #include "tools/runner.hpp"
 #include "support.hpp"
 
@@ -180,6 +183,50 @@ TEST_CASE("an interrupted run resumes to the same bits", "[run][resume]") {
     REQUIRE(run_text(small_scene(5), cut, 2, 30000) == kInterrupted);
     CHECK_THROWS_WITH(run_text(small_scene(6), cut, 2, -1, true), Catch::Contains("another scene"));
   }
+}
+
+TEST_CASE("a run's camera frames, and a saved run re-rendered from its snapshots", "[run][camera]") {
+  // The small scene with a side camera at 100 fps; with dt = 1e-5 s the snapshots (50 Hz) fall on
+  // the very steps of every second frame.
+  const std::string text = small_scene(2, 1e-5) + R"(
+[[camera]]
+id = "side"
+fps = 100
+width_px = 160
+height_px = 120
+exposure_s = 0.001
+fx_px = 150
+fy_px = 150
+cx_px = 80
+cy_px = 60
+rvec = [1.5707963, 0.0, 0.0]
+tvec_m = [-0.25, 0.05, 0.6]
+)";
+  const std::string out = temp_path("cam.h5");
+  fs::remove_all(out + ".frames");
+  REQUIRE(run_text(text, out, 2) == kOk);
+  const fs::path frames = out + ".frames";
+  CHECK(fs::exists(frames / "side.avi"));
+  CHECK(fs::exists(frames / "side" / "000040.png"));  // 0.4 s at 100 fps: frames 0..40
+  CHECK(!fs::exists(frames / "side" / "000041.png"));
+  h5::File f = h5::File::open(out, false);
+  const InstrumentRecord cam = read_instrument(f.root().open_group("instruments"), "side");
+  CHECK(cam.kind == "camera");
+  CHECK(cam.time_s.size() == 41);
+  REQUIRE(cam.truth.size() == 2);
+  REQUIRE(cam.truth[0].first == "coverage");
+  CHECK(cam.truth[0].second.size() == 41 * 8 * 10);  // (frames, 120 / 16 -> 8, 160 / 16 -> 10)
+
+  const fs::path again = fs::temp_directory_path() / "flume-test-run" / "rendered";
+  fs::remove_all(again);
+  const int n = render_run(out, "side", again.string());
+  CHECK(n == 26);  // one per snapshot: settling (6) and after the release (20)
+  // The snapshot at t = 0.2 s (the 16th) is the run's own frame 20, pixel for pixel.
+  const cv::Mat a = cv::imread((frames / "side" / "000020.png").string()), b = cv::imread((again / "side" / "000015.png").string());
+  REQUIRE(!a.empty());
+  REQUIRE(a.size() == b.size());
+  CHECK(cv::norm(a, b, cv::NORM_INF) == 0);
+  CHECK_THROWS_WITH(render_run(out, "top", again.string()), Catch::Contains("no camera \"top\""));
 }
 
 TEST_CASE("the run file holds the scene, snapshots and series", "[run][output]") {

@@ -12,6 +12,7 @@
 #include "sim/model.hpp"
 #include "tools/bench_dem.hpp"
 #include "tools/bench_render.hpp"
+#include "tools/render.hpp"
 #include "tools/runner.hpp"
 
 using namespace flume;
@@ -76,6 +77,13 @@ int main(int argc, char** argv) {
 
   CLI::App* show = app.add_subcommand("default-scene", "Print the embedded demo scene, to copy and edit.");
 
+  std::string render_run_path, render_camera, render_out;
+  CLI::App* rnd = app.add_subcommand("render", "Re-render a saved run's snapshots as one of its declared cameras saw them:\n"
+                                               "DIR/<camera>/NNNNNN.png and DIR/<camera>.avi (MJPG), one frame per snapshot.");
+  rnd->add_option("run", render_run_path, "run file (RUN.h5)")->required()->check(CLI::ExistingFile);
+  rnd->add_option("--camera", render_camera, "camera id, as declared in the run's scene or lab test")->required();
+  rnd->add_option("-o,--output", render_out, "output folder")->required();
+
   CLI::App* bench = app.add_subcommand("bench", "Benchmarks (speed is measured here, never in tests).");
   bench->require_subcommand(1);
   BenchDemOptions bopt;
@@ -116,6 +124,7 @@ int main(int argc, char** argv) {
       return run_scene(scene, ropt);
     }
     if (*chk) return check(check_path);
+    if (*rnd) return render_run(render_run_path, render_camera, render_out) > 0 ? kOk : kIoError;
     if (*show) {
       std::cout << default_scene_text();
       return kOk;

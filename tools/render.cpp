@@ -57,7 +57,9 @@ int render_run(const std::string& run_path, const std::string& camera_id, const 
     s.id.assign(ids.begin(), ids.end());
     s.t_s = g.attr_double("time_s");
     (k == 0 ? t_first : t_last) = s.t_s;
-    renderer.render(s, std::int64_t(k), model.seed, frame);
+    // The noise of the camera's own frame at this time, so a snapshot that falls on a frame tick
+    // re-renders to the very frame the run made.
+    renderer.render(s, std::llround(s.t_s * decl->fps), model.seed, frame);
     write_frame_png(out_dir, camera_id, std::int64_t(k), frame.image);
   }
   // Played at the snapshot rate; a frame per snapshot.
