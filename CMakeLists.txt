@@ -18,6 +18,8 @@ find_package(tomlplusplus REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(Catch2 2 REQUIRED)
+find_package(PNG REQUIRED)
+find_package(ZLIB REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
@@ -32,10 +34,11 @@ target_link_libraries(flume_sim PUBLIC Eigen3::Eigen tomlplusplus::tomlplusplus 
 add_library(flume_sensors sensors/photo_cell.cpp sensors/declarations.cpp sensors/recorder.cpp sensors/arrival.cpp)
 target_link_libraries(flume_sensors PUBLIC flume_sim)
 
-# data/: HDF5 run files, XDMF sidecars, checkpoints.
-add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/lab_test.cpp data/instrument_io.cpp)
+# data/: HDF5 run and test files, XDMF sidecars, checkpoints, the lab export's import.
+add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/lab_test.cpp data/instrument_io.cpp
+  data/test_file.cpp data/lab_import.cpp)
 target_include_directories(flume_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
-target_link_libraries(flume_data PUBLIC flume_sim flume_sensors ${HDF5_C_LIBRARIES})
+target_link_libraries(flume_data PUBLIC flume_sim flume_sensors ${HDF5_C_LIBRARIES} PNG::PNG ZLIB::ZLIB)
 
 # tools/: the `flume` command and the run driver. The demo scene is compiled in as the default.
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/data/scenes/demo.toml DEMO_SCENE)
@@ -44,7 +47,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS data/scenes/demo.
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/tools/liggghts/bench_bed.in.template LIGGGHTS_TEMPLATE)
 configure_file(tools/liggghts_template.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/liggghts_template.cpp @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS tools/liggghts/bench_bed.in.template)
-add_library(flume_tools tools/runner.cpp tools/bench_dem.cpp
+add_library(flume_tools tools/runner.cpp tools/bench_dem.cpp tools/bench_import.cpp tools/inspect.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/default_scene.cpp ${CMAKE_CURRENT_BINARY_DIR}/liggghts_template.cpp)
 target_include_directories(flume_tools PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(flume_tools PUBLIC flume_data CLI11::CLI11)

@@ -1,10 +1,17 @@
 #pragma once
 // A thin RAII layer over the HDF5 C API: files, groups, whole-array datasets and attributes.
 // Errors throw H5Error naming the file and object.
+// Large datasets are chunked along their first dimension and deflate-compressed, shuffled when
+// that compresses better (decided on the first chunk: logged values, quantised by the ADC and
+// printed to fixed decimals, repeat whole and compress better unshuffled; smooth series such as
+// time compress better shuffled). The chunks are compressed by all OpenMP threads and stored
+// with H5Dwrite_chunk; any HDF5 reader sees ordinary shuffle + deflate datasets.
 #include <hdf5.h>
 
+#include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "sim/types.hpp"
@@ -51,6 +58,8 @@ class Group {
   Group group(const std::string& name) const;        // opens, or creates when missing
   Group open_group(const std::string& name) const;   // opens; throws when missing
   bool has(const std::string& name) const;
+  bool is_group(const std::string& name) const;   // false for a dataset (or nothing)
+  bool has_attr(const std::string& name) const;
   void remove(const std::string& name) const;
   std::vector<std::string> children() const;
   std::vector<std::string> attr_names() const;
@@ -60,12 +69,24 @@ class Group {
   void write(const std::string& name, const std::vector<std::int64_t>& v) const;
   void write(const std::string& name, const std::vector<std::uint32_t>& v) const;
   void write_text(const std::string& name, const std::string& text) const;
+  // (rows x columns) doubles, given row-major.
+  void write_table(const std::string& name, const std::vector<double>& row_major, std::size_t columns) const;
+  // Bytes kept verbatim: a 1-d uint8 dataset, always chunked and compressed.
+  void write_bytes(const std::string& name, std::string_view bytes) const;
+  // An n-d uint8 array (row-major, dims[0] x ...), one index of the first dimension per chunk
+  // (one camera frame per chunk: a reader decompresses only the frames it reads).
+  void write(const std::string& name, const std::vector<std::uint8_t>& v, const std::vector<hsize_t>& dims) const;
+  // A second name for an existing object (an HDF5 hard link: to a reader, a dataset like any other).
+  void link(const std::string& name, const std::string& target_path) const;
 
   std::vector<double> read_doubles(const std::string& name) const;
   std::vector<Vec3> read_vec3(const std::string& name) const;
   std::vector<std::int64_t> read_int64(const std::string& name) const;
   std::vector<std::uint32_t> read_uint32(const std::string& name) const;
   std::string read_text(const std::string& name) const;
+  std::vector<double> read_table(const std::string& name, std::size_t columns) const;
+  std::string read_bytes(const std::string& name) const;
+  std::vector<std::uint8_t> read_uint8(const std::string& name, std::vector<hsize_t>& dims) const;
 
   void attr(const std::string& name, double v) const;
   void attr(const std::string& name, std::int64_t v) const;

@@ -2,7 +2,7 @@
 
 namespace flume {
 
-void write_instrument(const h5::Group& instruments, const InstrumentRecord& r) {
+void write_instrument(const h5::Group& instruments, const InstrumentRecord& r, const std::string& shared_time) {
   if (instruments.has(r.id)) instruments.remove(r.id);
   h5::Group g = instruments.group(r.id);
   g.attr("kind", r.kind);
@@ -11,13 +11,26 @@ void write_instrument(const h5::Group& instruments, const InstrumentRecord& r) {
   g.attr("x_m", r.x_m);
   g.attr("y_m", r.y_m);
   g.write_text("declaration", r.declaration);
-  g.write("time_s", r.time_s);
+  if (shared_time.empty()) g.write("time_s", r.time_s);
+  else g.link("time_s", shared_time);
   g.write("values", r.values);
   for (const auto& [name, v] : r.derived) g.write(name, v);
   if (r.truth.empty() && r.truth_values.empty()) return;
   h5::Group t = g.group("truth");
   for (const auto& [name, v] : r.truth) t.write(name, v);
   for (const auto& [name, v] : r.truth_values) t.attr(name, v);
+}
+
+void write_instruments(h5::Group& parent, const LoggerDecl& logger, const std::vector<InstrumentRecord>& records) {
+  h5::Group g = parent.group("instruments");
+  g.attr("logger_rate_hz", logger.rate_hz);
+  g.attr("release_time_s", logger.release_time_s);
+  for (std::size_t k = 0; k < records.size(); ++k) {
+    std::string shared;
+    for (std::size_t j = 0; j < k && shared.empty(); ++j)
+      if (records[j].time_s == records[k].time_s) shared = g.path() + "/" + records[j].id + "/time_s";
+    write_instrument(g, records[k], shared);
+  }
 }
 
 InstrumentRecord read_instrument(const h5::Group& instruments, const std::string& id) {

@@ -84,12 +84,7 @@ void RunWriter::finish(const RunSeries& series, const InstrumentSet& instruments
   e.write("potential_j", series.potential_j);
   e.write("elastic_j", series.elastic_j);
   e.write("grains_in_domain", series.grains);
-  if (!series.truth.names.empty()) {
-    h5::Group g = root.group("instruments");
-    g.attr("logger_rate_hz", series.truth.rate_hz);
-    g.attr("release_time_s", instruments.logger.release_time_s);
-    for (const InstrumentRecord& r : emulate(instruments, series.truth, seed)) write_instrument(g, r);
-  }
+  if (!series.truth.names.empty()) write_instruments(root, instruments.logger, emulate(instruments, series.truth, seed));
   root.attr("status", info.status);
   root.attr("message", info.message);
   root.attr("wall_s", info.wall_s);

@@ -24,3 +24,6 @@ add_test(NAME validation_ex
 set_tests_properties(validation_ex PROPERTIES LABELS validation TIMEOUT 3600)
 flume_test(test_photo_cell test_photo_cell.cpp)
 flume_test(test_instruments test_instruments.cpp)
+flume_test(test_import test_import.cpp)
+set_tests_properties(test_import PROPERTIES LABELS import)
+include(import_tests.cmake)

@@ -1,7 +1,13 @@
 #pragma once
 // Helpers shared by the tests: small hand-built models for single-contact experiments.
 #include <cmath>
+#include <fstream>
+#include <map>
 #include <numbers>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
 
 #include "sim/diagnostics.hpp"
 #include "sim/model.hpp"
@@ -57,6 +63,25 @@ inline Index find_grain(const State& s, GrainId id) {
   for (std::size_t p = 0; p < s.size(); ++p)
     if (s.id[p] == id) return Index(p);
   return -1;
+}
+
+// Columns of a CSV file with one header row (empty cells read as NaN).
+inline std::map<std::string, std::vector<double>> read_csv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot read");
+  std::string line;
+  std::getline(in, line);
+  std::vector<std::string> names;
+  std::stringstream hs(line);
+  for (std::string cell; std::getline(hs, cell, ',');) names.push_back(cell);
+  std::map<std::string, std::vector<double>> cols;
+  while (std::getline(in, line)) {
+    std::stringstream ls(line);
+    std::size_t c = 0;
+    for (std::string cell; std::getline(ls, cell, ',') && c < names.size(); ++c)
+      cols[names[c]].push_back(cell.empty() ? std::nan("") : std::stod(cell));
+  }
+  return cols;
 }
 
 }  // namespace flume::test

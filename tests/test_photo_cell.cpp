@@ -5,36 +5,16 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
-#include <fstream>
-#include <map>
-#include <sstream>
 
 #include "data/lab_test.hpp"
 #include "sensors/arrival.hpp"
 #include "sensors/recorder.hpp"
+#include "support.hpp"
 
 using namespace flume;
+using flume::test::read_csv;
 
 namespace {
-
-// Columns of a CSV file with one header row (empty cells read as NaN).
-std::map<std::string, std::vector<double>> read_csv(const std::string& path) {
-  std::ifstream in(path);
-  REQUIRE(in);
-  std::string line;
-  std::getline(in, line);
-  std::vector<std::string> names;
-  std::stringstream hs(line);
-  for (std::string cell; std::getline(hs, cell, ',');) names.push_back(cell);
-  std::map<std::string, std::vector<double>> cols;
-  while (std::getline(in, line)) {
-    std::stringstream ls(line);
-    std::size_t c = 0;
-    for (std::string cell; std::getline(ls, cell, ',') && c < names.size(); ++c)
-      cols[names[c]].push_back(cell.empty() ? std::nan("") : std::stod(cell));
-  }
-  return cols;
-}
 
 const std::string ex_dir = std::string(FLUME_SOURCE_DIR) + "/../shared/lab-examples/EX";
 

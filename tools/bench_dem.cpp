@@ -17,6 +17,7 @@
 #include "sim/fill.hpp"
 #include "sim/model.hpp"
 #include "sim/step.hpp"
+#include "tools/bench_util.hpp"
 
 namespace flume {
 
@@ -28,12 +29,6 @@ namespace fs = std::filesystem;
 
 constexpr double kDiameter = 0.005, kDensity = 2650, kKn = 1e8, kFriction = 0.7, kIncline = 26.0;
 constexpr double kDt = 1e-7;  // about 1/29 of the grain-grain contact at kn = 1e8
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 
 // The bench's contact law: kn 1e8, kt = 2/7 kn, e 0.5 through LIGGGHTS' textbook gamma (so both
 // codes get identical dashpots), mu 0.7.

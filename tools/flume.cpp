@@ -6,11 +6,14 @@
 #include <iostream>
 
 #include "data/h5.hpp"
+#include "data/lab_import.hpp"
 #include "data/lab_test.hpp"
 #include "sensors/declarations.hpp"
 #include "sensors/recorder.hpp"
 #include "sim/model.hpp"
 #include "tools/bench_dem.hpp"
+#include "tools/bench_import.hpp"
+#include "tools/inspect.hpp"
 #include "tools/runner.hpp"
 
 using namespace flume;
@@ -42,6 +45,29 @@ int check(const std::string& path) {
   return kOk;
 }
 
+const char* const kImportHelp = R"(Every problem is reported with the file, the line and the column.
+Recoverable (a warning, counted in the summary and kept in the test file):
+  - an unknown key in test.toml (ignored);
+  - a log column that test.toml does not declare (kept in /raw, not imported);
+  - one missing sample (a time stamp skipped) or one empty or NaN cell: filled by linear
+    interpolation between its neighbours;
+  - a repeated time stamp: the duplicated sample is dropped;
+  - the last line cut short (fewer cells, no end of line): dropped;
+  - a photo channel stuck at the ADC limit (0 V or full scale) for 10 ms or more;
+  - a frame file not named frames/<camera>/NNNNNN.png, frames of an undeclared camera, a frame
+    number skipped (kept in /raw, not imported).
+Fatal (exit 2, one message, no output file written):
+  - test.toml missing, not TOML, a required key missing, format not "flume-lab-export/1", an
+    unknown sensor kind or any invalid value;
+  - the log missing, or a declared channel absent from its header, or a column named twice;
+  - a row with a column missing or too many (other than a cut-short last line);
+  - a cell that is not a number, or an empty time stamp;
+  - the clock going back, leaving a gap of two samples or more, or off the 1/rate_hz grid;
+  - two missing samples in a row in a channel, or over 1 % of the samples missing;
+  - a photo cell's voltage outside the ADC range 0..adc_range_v;
+  - a frame that is not a readable PNG, or not the declared camera's size.
+The layout of TEST.h5 is in data/FORMAT.md ("The test file").)";
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -69,6 +95,20 @@ int main(int argc, char** argv) {
                   "cell, cameras) instead of the scene's own; written to /instruments of the run file")
       ->check(CLI::ExistingFile);
 
+  std::string import_dir, import_out;
+  CLI::App* imp = app.add_subcommand("import", "Import a lab test (a folder in ../shared/lab-export/FORMAT.md's format:\n"
+                                               "test.toml, logger.csv, optional frames/) into one HDF5 test file.");
+  imp->add_option("dir", import_dir, "the lab export's folder")->required();
+  imp->add_option("-o,--output", import_out, "test file to write (HDF5)")->required();
+  imp->footer(kImportHelp);
+
+  std::string inspect_path;
+  bool inspect_json = false;
+  CLI::App* insp = app.add_subcommand("inspect", "Summarise a test file: instruments, rates, duration, front arrival at\n"
+                                                 "each photo cell and velocity between them, laser depths, warnings.");
+  insp->add_option("test", inspect_path, "test file (flume import, flume replay)")->required()->check(CLI::ExistingFile);
+  insp->add_flag("--json", inspect_json, "print one JSON object");
+
   std::string check_path;
   CLI::App* chk = app.add_subcommand("check", "Validate a scene and print what it compiles to (time step, Tb, ...).");
   chk->add_option("scene", check_path, "scene file (TOML); omitted: the embedded demo scene");
@@ -87,6 +127,12 @@ int main(int argc, char** argv) {
   bool no_lig = false;
   bdem->add_flag("--no-liggghts", no_lig, "time this engine only");
   bdem->add_flag("--json", bopt.json, "print one JSON object");
+  BenchImportOptions biopt;
+  CLI::App* bimp = bench->add_subcommand("import", "Import a synthesised lab export (EX's test.toml plus four photo cells,\n"
+                                                   "16 channels at 10 kHz) and write its test file.");
+  bimp->add_option("-m,--minutes", biopt.minutes, "minutes of log")->capture_default_str();
+  bimp->add_option("-r,--repeats", biopt.repeats, "timed imports (median reported)")->capture_default_str();
+  bimp->add_flag("--json", biopt.json, "print one JSON object");
 
   try {
     app.parse(argc, argv);
@@ -103,6 +149,18 @@ int main(int argc, char** argv) {
       if (!instruments_from.empty()) ropt.instruments = load_lab_test(instruments_from).instruments;
       return run_scene(scene, ropt);
     }
+    if (*imp) {
+      const TestFile t = import_lab_export(import_dir);
+      write_test_file(import_out, t);
+      std::size_t samples = t.instruments.empty() ? 0 : t.instruments.front().time_s.size();
+      std::printf("%s: imported test \"%s\" into %s: %zu instruments, %zu samples each, %zu camera(s), %zu raw files\n",
+                  import_dir.c_str(), t.test.id.c_str(), import_out.c_str(), t.instruments.size(), samples,
+                  t.frames.size(), t.raw.size());
+      std::printf("%zu warning(s)\n", t.warnings.size());
+      for (const std::string& w : t.warnings) std::printf("  warning: %s\n", w.c_str());
+      return kOk;
+    }
+    if (*insp) return inspect_test(inspect_path, inspect_json);
     if (*chk) return check(check_path);
     if (*show) {
       std::cout << default_scene_text();
@@ -112,6 +170,10 @@ int main(int argc, char** argv) {
       bopt.liggghts = !no_lig;
       return bench_dem(bopt);
     }
+    if (*bimp) return bench_import(biopt);
+  } catch (const ImportError& e) {
+    std::cerr << "flume import: " << e.what() << "\n";
+    return kBadInput;
   } catch (const SceneError& e) {
     std::cerr << "flume: invalid scene: " << e.what() << "\n";
     return kBadInput;
