@@ -19,7 +19,9 @@ find_package(CLI11 REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(Catch2 2 REQUIRED)
 find_package(PNG REQUIRED)
-find_package(ZLIB REQUIRED)
+# libdeflate compresses the HDF5 chunks (data/h5.cpp); Debian ships no CMake config for it.
+find_path(LIBDEFLATE_INCLUDE_DIR libdeflate.h REQUIRED)
+find_library(LIBDEFLATE_LIBRARY deflate REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
@@ -37,8 +39,8 @@ target_link_libraries(flume_sensors PUBLIC flume_sim)
 # data/: HDF5 run and test files, XDMF sidecars, checkpoints, the lab export's import.
 add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/lab_test.cpp data/instrument_io.cpp
   data/test_file.cpp data/lab_import.cpp)
-target_include_directories(flume_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
-target_link_libraries(flume_data PUBLIC flume_sim flume_sensors ${HDF5_C_LIBRARIES} PNG::PNG ZLIB::ZLIB)
+target_include_directories(flume_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS} ${LIBDEFLATE_INCLUDE_DIR})
+target_link_libraries(flume_data PUBLIC flume_sim flume_sensors ${HDF5_C_LIBRARIES} PNG::PNG ${LIBDEFLATE_LIBRARY})
 
 # tools/: the `flume` command and the run driver. The demo scene is compiled in as the default.
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/data/scenes/demo.toml DEMO_SCENE)

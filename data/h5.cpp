@@ -1,10 +1,11 @@
 #include "data/h5.hpp"
 
-#include <zlib.h>
+#include <libdeflate.h>
 
 #include <algorithm>
 #include <cstring>
 #include <exception>
+#include <memory>
 #include <type_traits>
 
 namespace flume::h5 {
@@ -15,7 +16,8 @@ struct Quiet {
   Quiet() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
 } quiet;
 
-constexpr int kDeflateLevel = 1;                // measured: level 4 costs 1.5x the time for 10 % less space
+// libdeflate's level 1: about 3x zlib's speed; its zlib-wrapped output is what HDF5's deflate filter reads.
+constexpr int kDeflateLevel = 1;
 constexpr hsize_t kChunkElements = 65536;         // elements per chunk of a numeric array
 constexpr hsize_t kByteChunk = hsize_t(1) << 20;  // bytes per chunk of a verbatim file
 constexpr hsize_t kCompressFrom = 4096;           // numeric arrays below this many elements stay contiguous
@@ -23,22 +25,30 @@ constexpr std::size_t kBatchChunks = 64;          // chunks compressed at once b
 
 // One chunk as HDF5's filters store it: padded to the full chunk (edge chunks are stored whole),
 // byte-shuffled when asked (H5Z shuffle: byte j of every element, then byte j + 1, ...), deflated.
+// The scratch buffers are per thread and kept, so a chunk costs no allocation but its result.
 std::vector<unsigned char> compress_chunk(const unsigned char* data, std::size_t bytes, std::size_t chunk_bytes,
                                           std::size_t element_bytes, bool shuffle) {
-  std::vector<unsigned char> plain(chunk_bytes, 0);
-  if (shuffle) {
-    const std::size_t n = chunk_bytes / element_bytes, used = bytes / element_bytes;
-    for (std::size_t i = 0; i < used; ++i)
-      for (std::size_t j = 0; j < element_bytes; ++j) plain[j * n + i] = data[i * element_bytes + j];
-  } else {
-    std::memcpy(plain.data(), data, bytes);
+  thread_local std::vector<unsigned char> plain, packed;
+  const unsigned char* src = data;
+  if (shuffle || bytes < chunk_bytes) {
+    plain.assign(chunk_bytes, 0);
+    if (shuffle) {
+      const std::size_t n = chunk_bytes / element_bytes, used = bytes / element_bytes;
+      for (std::size_t i = 0; i < used; ++i)
+        for (std::size_t j = 0; j < element_bytes; ++j) plain[j * n + i] = data[i * element_bytes + j];
+    } else {
+      std::memcpy(plain.data(), data, bytes);
+    }
+    src = plain.data();
   }
-  uLongf size = compressBound(uLong(chunk_bytes));
-  std::vector<unsigned char> out(size);
-  if (compress2(out.data(), &size, plain.data(), uLong(chunk_bytes), kDeflateLevel) != Z_OK)
-    throw H5Error("zlib cannot compress a chunk");
-  out.resize(size);
-  return out;
+  thread_local std::unique_ptr<libdeflate_compressor, void (*)(libdeflate_compressor*)> z(
+      libdeflate_alloc_compressor(kDeflateLevel), libdeflate_free_compressor);
+  if (!z) throw H5Error("libdeflate cannot start a compressor");
+  const std::size_t bound = libdeflate_zlib_compress_bound(z.get(), chunk_bytes);
+  if (packed.size() < bound) packed.resize(bound);
+  const std::size_t size = libdeflate_zlib_compress(z.get(), src, chunk_bytes, packed.data(), packed.size());
+  if (size == 0) throw H5Error("libdeflate cannot compress a chunk");
+  return std::vector<unsigned char>(packed.begin(), packed.begin() + std::ptrdiff_t(size));
 }
 
 }  // namespace

@@ -1,13 +1,13 @@
 #include "data/lab_import.hpp"
 
 #include <png.h>
+#include <sys/mman.h>
 
 #include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <limits>
 #include <map>
 
@@ -21,26 +21,37 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // to fixed decimals (0.1 ms at 10 kHz, 0.15 samples at 3 kHz); further off, it is not this rate.
 constexpr double kGridTolerance = 0.25;
 
+// A vector with room for n, its memory backed by transparent huge pages where the kernel has them.
+// A long log fills several GB of fresh memory, and on the project's VMs the page fault on each
+// first touch of a 4 KiB page (about 11 us) costs more than the parsing; huge pages take 512 times
+// fewer faults.
+std::vector<double> huge_vector(std::size_t n) {
+  std::vector<double> v;
+  v.reserve(n);
+  constexpr std::uintptr_t kHuge = std::uintptr_t(2) << 20;
+  const auto begin = reinterpret_cast<std::uintptr_t>(v.data()), end = begin + n * sizeof(double);
+  const std::uintptr_t from = (begin + kHuge - 1) & ~(kHuge - 1), to = end & ~(kHuge - 1);
+  if (to > from) ::madvise(reinterpret_cast<void*>(from), to - from, MADV_HUGEPAGE);
+  return v;
+}
+
 std::string num(double v) {
   char s[32];
   std::snprintf(s, sizeof s, "%.10g", v);
   return s;
 }
 
-std::string read_file(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary | std::ios::ate);
-  if (!in) throw ImportError(p.string() + ": cannot read the file");
-  std::string out(std::size_t(in.tellg()), '\0');
-  in.seekg(0);
-  if (!in.read(out.data(), std::streamsize(out.size()))) throw ImportError(p.string() + ": cannot read the file");
-  return out;
-}
-
 // Every file of the export, verbatim, by its path in the folder (sorted, as /raw lists them).
 std::vector<RawFile> read_folder(const fs::path& dir) {
   std::vector<RawFile> out;
   for (const auto& e : fs::recursive_directory_iterator(dir))
-    if (e.is_regular_file()) out.push_back({fs::relative(e.path(), dir).generic_string(), read_file(e.path())});
+    if (e.is_regular_file()) {
+      try {
+        out.push_back({fs::relative(e.path(), dir).generic_string(), FileBytes::map(e.path().string())});
+      } catch (const std::runtime_error& error) {
+        throw ImportError(error.what());
+      }
+    }
   std::sort(out.begin(), out.end(), [](const RawFile& a, const RawFile& b) { return a.path < b.path; });
   return out;
 }
@@ -89,7 +100,7 @@ class LogReader {
     stuck_samples_ = std::max<std::size_t>(1, std::size_t(std::llround(kStuckAtLimit_s * logger_.rate_hz)));
   }
 
-  std::vector<InstrumentRecord> read(const std::string& text);
+  std::vector<InstrumentRecord> read(std::string_view text);
 
  private:
   template <class Decl>
@@ -189,7 +200,7 @@ void fill(std::vector<double>& v, const std::vector<std::size_t>& holes) {
   }
 }
 
-std::vector<InstrumentRecord> LogReader::read(const std::string& text) {
+std::vector<InstrumentRecord> LogReader::read(std::string_view text) {
   const char* p = text.data();
   const char* const end = p + text.size();
   auto line_end = [&](const char* from) {
@@ -204,9 +215,8 @@ std::vector<InstrumentRecord> LogReader::read(const std::string& text) {
 
   const std::size_t columns = header_.size();
   const std::size_t rows_expected = std::size_t(std::count(p, end, '\n')) + 1;
-  std::vector<double> clock;
-  clock.reserve(rows_expected);
-  for (Channel& c : channels_) c.values.reserve(rows_expected);
+  std::vector<double> clock = huge_vector(rows_expected);
+  for (Channel& c : channels_) c.values = huge_vector(rows_expected);
   std::vector<std::size_t> clock_holes;
   std::vector<double> row(channels_.size());
   std::vector<Cell> state(channels_.size());
@@ -271,18 +281,18 @@ std::vector<InstrumentRecord> LogReader::read(const std::string& text) {
         fail(at(line, 0) + ": " + num(t) + " s lies off the logger's sampling grid (" + num(rate) + " Hz from " +
              num(t0) + " s, line 2)");
       const std::int64_t step = grid - grid_prev;
-      const std::string after = num(t) + " s follows " + num(t_prev) + " s (line " + std::to_string(line_prev) + ")";
+      auto after = [&] { return num(t) + " s follows " + num(t_prev) + " s (line " + std::to_string(line_prev) + ")"; };
       if (step == 0) {
         warn(at(line, 0) + ": " + num(t) + " s repeats the time stamp of line " + std::to_string(line_prev) +
              ": a duplicated sample, dropped");
         continue;
       }
-      if (step < 0) fail(at(line, 0) + ": the clock goes back: " + after);
+      if (step < 0) fail(at(line, 0) + ": the clock goes back: " + after());
       if (step > 2)
-        fail(at(line, 0) + ": " + after + ": " + std::to_string(step - 1) +
+        fail(at(line, 0) + ": " + after() + ": " + std::to_string(step - 1) +
              " samples missing; only a single missing sample is filled");
       if (step == 2) {
-        warn(at(line, 0) + ": " + after + ": one sample missing, filled by linear interpolation");
+        warn(at(line, 0) + ": " + after() + ": one sample missing, filled by linear interpolation");
         if (!missing++) first_gap_line = line;
         clock_holes.push_back(clock.size());
         clock.push_back(kNaN);
@@ -312,8 +322,7 @@ std::vector<InstrumentRecord> LogReader::read(const std::string& text) {
          " match the log?");
 
   fill(clock, clock_holes);
-  std::vector<double> since_release(clock.size());
-  for (std::size_t i = 0; i < clock.size(); ++i) since_release[i] = clock[i] - logger_.release_time_s;
+  for (double& t : clock) t -= logger_.release_time_s;  // now the time since the release
   std::vector<InstrumentRecord> out;
   for (Channel& c : channels_) {
     if (c.volts) end_limit_run(c);
@@ -321,11 +330,12 @@ std::vector<InstrumentRecord> LogReader::read(const std::string& text) {
     InstrumentRecord r;
     r.id = c.id, r.kind = c.kind, r.unit = c.unit, r.column = c.column, r.x_m = c.x_m, r.y_m = c.y_m;
     r.declaration = c.declaration;
-    r.time_s = since_release;
+    r.time_s = huge_vector(clock.size());
+    r.time_s.assign(clock.begin(), clock.end());
     r.values = std::move(c.values);
     if (c.kind == "laser") {  // as the emulated lasers (sensors/recorder.cpp): depth over the empty base
-      std::vector<double> depth(r.values.size());
-      for (std::size_t i = 0; i < depth.size(); ++i) depth[i] = c.mount_distance_mm - r.values[i];
+      std::vector<double> depth = huge_vector(r.values.size());
+      for (double v : r.values) depth.push_back(c.mount_distance_mm - v);
       r.derived = {{"depth_mm", std::move(depth)}};
     }
     out.push_back(std::move(r));
@@ -334,7 +344,7 @@ std::vector<InstrumentRecord> LogReader::read(const std::string& text) {
 }
 
 // One PNG, decoded to 8-bit grey or RGB (`format`: PNG_FORMAT_GRAY or PNG_FORMAT_RGB; 0: as stored).
-std::vector<std::uint8_t> decode_png(const std::string& bytes, const std::string& file, png_uint_32& format, int& w,
+std::vector<std::uint8_t> decode_png(std::string_view bytes, const std::string& file, png_uint_32& format, int& w,
                                      int& h) {
   png_image img{};
   img.version = PNG_IMAGE_VERSION;
@@ -359,7 +369,8 @@ std::vector<CameraFrames> import_frames(const fs::path& dir, const std::vector<R
     if (part == p.end() || *part != "frames") continue;
     const std::string shown = (dir / f.path).string();
     const std::string stem = p.stem().string();
-    const bool numbered = !stem.empty() && std::all_of(stem.begin(), stem.end(), [](char c) { return c >= '0' && c <= '9'; });
+    const bool numbered = !stem.empty() && stem.size() <= 9 &&
+                          std::all_of(stem.begin(), stem.end(), [](char c) { return c >= '0' && c <= '9'; });
     if (std::distance(p.begin(), p.end()) != 3 || p.extension() != ".png" || !numbered) {
       warnings.push_back(shown + ": not a frame (frames/<camera>/NNNNNN.png); kept in /raw, not imported");
       continue;
@@ -387,7 +398,7 @@ std::vector<CameraFrames> import_frames(const fs::path& dir, const std::vector<R
       if (k > 0 && index > files[k - 1].first + 1)
         warnings.push_back(shown + ": " + std::to_string(index - files[k - 1].first - 1) + " frame(s) missing before it");
       int w = 0, h = 0;
-      const std::vector<std::uint8_t> px = decode_png(f->bytes, shown, format, w, h);
+      const std::vector<std::uint8_t> px = decode_png(f->bytes.view(), shown, format, w, h);
       if (w != decl->width_px || h != decl->height_px)
         throw ImportError(shown + ": " + std::to_string(w) + " x " + std::to_string(h) + " pixels; test.toml's camera \"" +
                           camera + "\" is " + std::to_string(decl->width_px) + " x " + std::to_string(decl->height_px));
@@ -415,13 +426,13 @@ TestFile import_lab_export(const std::string& dir_name) {
     return *it;
   };
   try {
-    t.test = parse_lab_test(file("test.toml").bytes, (dir / "test.toml").string());
+    t.test = parse_lab_test(std::string(file("test.toml").bytes.view()), (dir / "test.toml").string());
   } catch (const SceneError& e) {
     throw ImportError(e.what());
   }
   t.warnings = t.test.warnings;
   const std::string log_path = (dir / t.test.logger_file).string();
-  t.instruments = LogReader(log_path, t.test, t.warnings).read(file(t.test.logger_file).bytes);
+  t.instruments = LogReader(log_path, t.test, t.warnings).read(file(t.test.logger_file).bytes.view());
   t.frames = import_frames(dir, t.raw, t.test, t.warnings);
   return t;
 }

@@ -1,5 +1,10 @@
 #include "data/test_file.hpp"
 
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <filesystem>
 
 #include "data/instrument_io.hpp"
@@ -63,20 +68,20 @@ void write_raw(h5::Group& root, const std::vector<RawFile>& files) {
   for (const RawFile& f : files) {
     const fs::path p(f.path), dir = p.parent_path();
     if (dir.empty()) {
-      raw.write_bytes(f.path, f.bytes);
+      raw.write_bytes(f.path, f.bytes.view());
       continue;
     }
     auto folder = dir.begin();
     h5::Group g = raw.group(folder->string());
     while (++folder != dir.end()) g = g.group(folder->string());
-    g.write_bytes(p.filename().string(), f.bytes);
+    g.write_bytes(p.filename().string(), f.bytes.view());
   }
 }
 
 void read_raw(const h5::Group& g, const std::string& prefix, std::vector<RawFile>& out) {
   for (const std::string& name : g.children()) {
     if (g.is_group(name)) read_raw(g.open_group(name), prefix + name + "/", out);
-    else out.push_back({prefix + name, g.read_bytes(name)});
+    else out.push_back({prefix + name, FileBytes(g.read_bytes(name))});
   }
 }
 
@@ -91,6 +96,31 @@ std::vector<std::string> lines_of(const std::string& text) {
 }
 
 }  // namespace
+
+FileBytes::FileBytes(std::string bytes) {
+  auto owned = std::make_shared<const std::string>(std::move(bytes));
+  view_ = *owned;
+  keep_ = std::move(owned);
+}
+
+FileBytes FileBytes::map(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY);
+  struct stat st{};
+  if (fd < 0 || ::fstat(fd, &st) != 0) {
+    if (fd >= 0) ::close(fd);
+    throw std::runtime_error(path + ": cannot read the file");
+  }
+  FileBytes b;
+  const std::size_t size = std::size_t(st.st_size);
+  void* p = size ? ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0) : nullptr;
+  ::close(fd);  // the mapping stays valid
+  if (p == MAP_FAILED) throw std::runtime_error(path + ": cannot map the file");
+  if (p) {
+    b.keep_ = std::shared_ptr<const void>(p, [size](const void* q) { ::munmap(const_cast<void*>(q), size); });
+    b.view_ = std::string_view(static_cast<const char*>(p), size);
+  }
+  return b;
+}
 
 void write_test_file(const std::string& path, const TestFile& t) {
   const std::string partial = path + ".partial";

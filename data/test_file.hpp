@@ -4,7 +4,9 @@
 // (data/instrument_io.hpp, the same as a run file's), optional camera frames, the scene an
 // emulated test was made from, and the import's warnings. The layout is in data/FORMAT.md.
 #include <cstdint>
+#include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "data/lab_test.hpp"
@@ -14,10 +16,26 @@ namespace flume {
 
 inline constexpr const char* kTestFileFormat = "flume-twin-test/1";
 
+// A file's bytes, verbatim: a read-only mapping of the file itself (an import parses a log of
+// hundreds of MB in place, without copying it into fresh memory) or a string of its own (a test
+// file read back). Copies share the bytes.
+class FileBytes {
+ public:
+  FileBytes() = default;
+  explicit FileBytes(std::string bytes);
+  static FileBytes map(const std::string& path);  // throws std::runtime_error naming the file
+  std::string_view view() const { return view_; }
+  bool operator==(const FileBytes& o) const { return view_ == o.view_; }
+
+ private:
+  std::shared_ptr<const void> keep_;  // the string or the mapping
+  std::string_view view_;
+};
+
 // One file of the lab's export, byte for byte.
 struct RawFile {
   std::string path;   // relative to the export folder: "test.toml", "frames/side/000000.png"
-  std::string bytes;
+  FileBytes bytes;
   bool operator==(const RawFile&) const = default;
 };
 

@@ -198,7 +198,7 @@ TEST_CASE("EX imports with no warning, on the time since the release", "[import]
   CHECK(l2.derived[0].second.back() == Approx(300 - 281.8).epsilon(1e-12));
   // Every file of the folder, verbatim.
   REQUIRE(t.raw.size() == 4);
-  for (const RawFile& f : t.raw) CHECK(f.bytes == slurp(kExamples / "EX" / f.path));
+  for (const RawFile& f : t.raw) CHECK(f.bytes.view() == slurp(kExamples / "EX" / f.path));
 }
 
 TEST_CASE("a test file written and read back is the same, field by field", "[import][roundtrip]") {
@@ -350,7 +350,7 @@ TEST_CASE("recoverable faults in the log are warnings naming file, line and colu
     const TestFile t = read_test_file(dir.string() + ".h5");
     CHECK(t.instruments.size() == 12);
     CHECK(t.raw[0].path == "logger.csv");
-    CHECK(t.raw[0].bytes == slurp(dir / "logger.csv"));
+    CHECK(t.raw[0].bytes.view() == slurp(dir / "logger.csv"));
   }
   SECTION("a photo channel stuck at the ADC limit") {
     const fs::path dir = copy_of("stuck");

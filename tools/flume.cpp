@@ -2,6 +2,7 @@
 // listed in tools/runner.hpp (0 ok, 1 usage, 2 bad input, 3 diverged, 4 I/O, 130 interrupted).
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 
@@ -157,7 +158,11 @@ int main(int argc, char** argv) {
                   import_dir.c_str(), t.test.id.c_str(), import_out.c_str(), t.instruments.size(), samples,
                   t.frames.size(), t.raw.size());
       std::printf("%zu warning(s)\n", t.warnings.size());
-      for (const std::string& w : t.warnings) std::printf("  warning: %s\n", w.c_str());
+      constexpr std::size_t kShown = 20;  // a log with thousands of faults must not flood the terminal
+      for (std::size_t k = 0; k < std::min(kShown, t.warnings.size()); ++k)
+        std::printf("  warning: %s\n", t.warnings[k].c_str());
+      if (t.warnings.size() > kShown)
+        std::printf("  ... and %zu more: flume inspect %s lists them all\n", t.warnings.size() - kShown, import_out.c_str());
       return kOk;
     }
     if (*insp) return inspect_test(inspect_path, inspect_json);
