@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "sensors/arrival.hpp"
 #include "sim/diagnostics.hpp"
 #include "sim/model.hpp"
 #include "sim/state.hpp"
@@ -63,6 +64,15 @@ inline Index find_grain(const State& s, GrainId id) {
   for (std::size_t p = 0; p < s.size(); ++p)
     if (s.id[p] == id) return Index(p);
   return -1;
+}
+
+// How far a photo cell's noise can move its threshold crossing: 4 sigma of noise over the slope
+// of the darkening signal at the threshold, dV/dt = dV/dG dG/dt of the first-order lag.
+inline double crossing_jitter_s(const PhotoCircuit& c) {
+  const double v_th = photo_threshold_v(c), rg_th = v_th / (c.supply_v - v_th);
+  const double g_th = rg_th / c.fixed_resistor_ohm, g_covered = c.steady_conductance_s(c.illuminance_covered_lux);
+  const double slope_v_s = c.supply_v * c.fixed_resistor_ohm / std::pow(1 + rg_th, 2) * (g_th - g_covered) / c.tau_to_dark_s;
+  return 4 * c.noise_v / slope_v_s;
 }
 
 // Columns of a CSV file with one header row (empty cells read as NaN).

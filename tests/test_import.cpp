@@ -548,11 +548,7 @@ TEST_CASE("EX's imported photo signals against the LIGGGHTS ground truth behind 
     const double truth_s = sustained_below_s(probe_t, lit, 0.5);
     const double long_cover_s = sustained_below_s(probe_t, lit, 0.5, a.delay_s + kArrivalHold_s);
     const double chain_s = photo_arrival(c, chain_t, chain_v).front_s;
-    // The noise moves the crossing by about noise / slope at the threshold: 4 sigma of it.
-    const double v_th = photo_threshold_v(c), rg = v_th / (c.supply_v - v_th);
-    const double g_th = rg / c.fixed_resistor_ohm, g_covered = c.steady_conductance_s(c.illuminance_covered_lux);
-    const double slope_v_s = c.supply_v * c.fixed_resistor_ohm / std::pow(1 + rg, 2) * (g_th - g_covered) / c.tau_to_dark_s;
-    const double allowed_s = sample_s + 4 * c.noise_v / slope_v_s;
+    const double allowed_s = sample_s + test::crossing_jitter_s(c);
     INFO(p.id << ": front " << a.front_s << " s (crossing " << a.crossing_s << " s - delay " << a.delay_s
               << " s), noise-free signal of the counts " << chain_s << " s, truth " << truth_s
               << " s, first cover lasting delay + hold " << long_cover_s << " s; allowed " << allowed_s << " s");

@@ -157,12 +157,8 @@ TEST_CASE("a photo cell's crossing is the true front plus its modelled response 
     for (const auto& [name, v] : rec.truth_values)
       if (name == "front_arrival_s") front_recorded_s = v;
     const PhotoArrival a = photo_arrival(c, rec.time_s, rec.values);
-    // Noise moves the crossing by about noise / slope: allow 4 sigma of it, from the analytic slope
-    // dV/dt = dV/dG dG/dt of the lag at the threshold.
-    const double v_th = photo_threshold_v(c), rg_th = v_th / (c.supply_v - v_th);
-    const double g_th = rg_th / c.fixed_resistor_ohm, g_covered = c.steady_conductance_s(c.illuminance_covered_lux);
-    const double slope_v_s = c.supply_v * c.fixed_resistor_ohm / std::pow(1 + rg_th, 2) * (g_th - g_covered) / tau_dark;
-    const double jitter_s = 4 * noise_v / slope_v_s;
+    // Noise moves the crossing by about noise / slope: allow 4 sigma of it (tests/support.hpp).
+    const double jitter_s = crossing_jitter_s(c);
     INFO("tau_dark " << tau_dark << ", noise " << noise_v << " V: true front " << front_true_s << " s, recorded "
                      << front_recorded_s << " s, crossing " << a.crossing_s << " s, delay " << a.delay_s
                      << " s, noise jitter allowed " << jitter_s << " s");
