@@ -16,7 +16,8 @@ struct Quiet {
   Quiet() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
 } quiet;
 
-// libdeflate's level 1: about 3x zlib's speed; its zlib-wrapped output is what HDF5's deflate filter reads.
+// libdeflate's level 1: twice zlib's speed and a better ratio (BENCHMARKS.md); its zlib-wrapped
+// output is what HDF5's deflate filter reads.
 constexpr int kDeflateLevel = 1;
 constexpr hsize_t kChunkElements = 65536;         // elements per chunk of a numeric array
 constexpr hsize_t kByteChunk = hsize_t(1) << 20;  // bytes per chunk of a verbatim file
@@ -105,7 +106,6 @@ static void write_chunked(const Group& g, const std::string& name, hid_t type, c
     for (std::size_t k = 0; k < n; ++k) store(c0 + k, batch[k]);  // HDF5 itself runs on one thread
   }
 }
-
 
 void Group::fail(const std::string& what) const {
   throw H5Error(file_ + ": " + what + " (in " + path_ + ")");
@@ -250,8 +250,8 @@ void Group::write_text(const std::string& name, const std::string& text) const {
 // The whole dataset, read as `type` into a container (a vector or a string) of values of
 // `per_t` elements each; its shape in `dims`.
 template <class C>
-static C read_array(const Group& g, const std::string& name, hid_t type, std::size_t per_t,
-                                 std::vector<hsize_t>& dims, const std::string& file) {
+static C read_array(const Group& g, const std::string& name, hid_t type, std::size_t per_t, std::vector<hsize_t>& dims,
+                    const std::string& file) {
   Handle ds(H5Dopen2(g.id(), name.c_str(), H5P_DEFAULT), H5Dclose);
   if (ds.id() < 0) throw H5Error(file + ": missing dataset " + g.path() + "/" + name);
   Handle space(H5Dget_space(ds.id()), H5Sclose);
