@@ -31,10 +31,17 @@ namespace {
 
 const fs::path kExamples = fs::path(FLUME_SOURCE_DIR) / ".." / "shared" / "lab-examples";
 
+// This process's folder of spoiled copies, removed when the tests end.
 fs::path scratch() {
-  static const fs::path dir = fs::temp_directory_path() / ("flume-test-import-" + std::to_string(getpid()));
-  fs::create_directories(dir);
-  return dir;
+  static const struct Scratch {
+    fs::path dir = fs::temp_directory_path() / ("flume-test-import-" + std::to_string(getpid()));
+    Scratch() { fs::create_directories(dir); }
+    ~Scratch() {
+      std::error_code ec;
+      fs::remove_all(dir, ec);
+    }
+  } s;
+  return s.dir;
 }
 
 std::string slurp(const fs::path& p) {
