@@ -19,6 +19,10 @@ find_package(CLI11 REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(Catch2 2 REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d)
+find_package(PNG REQUIRED)
+# libdeflate compresses the HDF5 chunks (data/h5.cpp); Debian ships no CMake config for it.
+find_path(LIBDEFLATE_INCLUDE_DIR libdeflate.h REQUIRED)
+find_library(LIBDEFLATE_LIBRARY deflate REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
@@ -36,11 +40,11 @@ add_library(flume_sensors sensors/photo_cell.cpp sensors/declarations.cpp sensor
 set_source_files_properties(sensors/camera.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)
 target_link_libraries(flume_sensors PUBLIC flume_sim ${OpenCV_LIBS})
 
-# data/: HDF5 run files, XDMF sidecars, checkpoints.
-add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/lab_test.cpp data/instrument_io.cpp data/replay_scene.cpp data/compare.cpp
-  data/frames.cpp)
-target_include_directories(flume_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
-target_link_libraries(flume_data PUBLIC flume_sim flume_sensors ${HDF5_C_LIBRARIES})
+# data/: HDF5 run and test files, XDMF sidecars, checkpoints, the lab export's import, replays.
+add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/lab_test.cpp data/instrument_io.cpp
+  data/test_file.cpp data/lab_import.cpp data/replay_scene.cpp data/compare.cpp data/frames.cpp)
+target_include_directories(flume_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS} ${LIBDEFLATE_INCLUDE_DIR})
+target_link_libraries(flume_data PUBLIC flume_sim flume_sensors ${HDF5_C_LIBRARIES} PNG::PNG ${LIBDEFLATE_LIBRARY})
 
 # tools/: the `flume` command and the run driver. The demo scene is compiled in as the default.
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/data/scenes/demo.toml DEMO_SCENE)
@@ -49,8 +53,8 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS data/scenes/demo.
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/tools/liggghts/bench_bed.in.template LIGGGHTS_TEMPLATE)
 configure_file(tools/liggghts_template.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/liggghts_template.cpp @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS tools/liggghts/bench_bed.in.template)
-add_library(flume_tools tools/runner.cpp tools/bench_dem.cpp tools/bench_render.cpp tools/replay.cpp tools/svg_plot.cpp
-  tools/render.cpp
+add_library(flume_tools tools/runner.cpp tools/bench_dem.cpp tools/bench_render.cpp tools/bench_import.cpp
+  tools/inspect.cpp tools/replay.cpp tools/svg_plot.cpp tools/render.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/default_scene.cpp ${CMAKE_CURRENT_BINARY_DIR}/liggghts_template.cpp)
 target_include_directories(flume_tools PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(flume_tools PUBLIC flume_data CLI11::CLI11)

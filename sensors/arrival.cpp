@@ -6,9 +6,9 @@
 namespace flume {
 
 double photo_threshold_v(const PhotoCircuit& c) {
-  const double open = c.voltage_v(c.steady_conductance_s(c.illuminance_open_lux));
-  const double covered = c.voltage_v(c.steady_conductance_s(c.illuminance_covered_lux));
-  return 0.5 * (open + covered);
+  const double g_open = c.steady_conductance_s(c.illuminance_open_lux);
+  const double g_covered = c.steady_conductance_s(c.illuminance_covered_lux);
+  return c.voltage_v(0.5 * (g_open + g_covered));
 }
 
 double photo_response_delay_s(const PhotoCircuit& c, double threshold_v) {

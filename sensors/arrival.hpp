@@ -1,11 +1,15 @@
 #pragma once
 // Front arrival at a photo cell, from its signal alone, by one documented method used alike on
 // logged and emulated signals (flume inspect, flume replay, the tests):
-//   the threshold is the midpoint of the cell's open and covered steady voltages (50 % of the
-//   swing); the crossing is the first sample from which the signal stays below it for hold_s
-//   (5 ms by default); the front arrived one modelled response delay earlier.
-// A lone grain bouncing over the cell darkens it for a millisecond or two, far too short to
-// pull a CdS cell (tau_to_dark ~ 15-50 ms) across the midpoint, and it must then hold for 5 ms.
+//   the threshold is the voltage at which the cell's conductance lies midway between its open and
+//   covered steady values; the crossing is the first sample from which the signal stays below it
+//   for hold_s (5 ms by default); the front arrived one modelled response delay earlier (for a
+//   step, tau_to_dark ln 2).
+// Why the conductance and not the voltage midpoint: the divider's output saturates near the
+// supply while the cell is lit, so the voltage midpoint is reached only after ~95 % of the decay
+// (about 3 tau_to_dark of unbroken cover, 45 ms for EX's cells) and misses all but a dense body
+// of flow; the conductance midpoint needs tau_to_dark ln 2 (10 ms). A lone grain bouncing over
+// the cell darkens it for a millisecond or two: too short to get there, and it must then hold.
 #include <vector>
 
 #include "sensors/photo_cell.hpp"

@@ -1,8 +1,15 @@
 #pragma once
 // Helpers shared by the tests: small hand-built models for single-contact experiments.
 #include <cmath>
+#include <fstream>
+#include <map>
 #include <numbers>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
 
+#include "sensors/arrival.hpp"
 #include "sim/diagnostics.hpp"
 #include "sim/model.hpp"
 #include "sim/state.hpp"
@@ -57,6 +64,34 @@ inline Index find_grain(const State& s, GrainId id) {
   for (std::size_t p = 0; p < s.size(); ++p)
     if (s.id[p] == id) return Index(p);
   return -1;
+}
+
+// How far a photo cell's noise can move its threshold crossing: 4 sigma of noise over the slope
+// of the darkening signal at the threshold, dV/dt = dV/dG dG/dt of the first-order lag.
+inline double crossing_jitter_s(const PhotoCircuit& c) {
+  const double v_th = photo_threshold_v(c), rg_th = v_th / (c.supply_v - v_th);
+  const double g_th = rg_th / c.fixed_resistor_ohm, g_covered = c.steady_conductance_s(c.illuminance_covered_lux);
+  const double slope_v_s = c.supply_v * c.fixed_resistor_ohm / std::pow(1 + rg_th, 2) * (g_th - g_covered) / c.tau_to_dark_s;
+  return 4 * c.noise_v / slope_v_s;
+}
+
+// Columns of a CSV file with one header row (empty cells read as NaN).
+inline std::map<std::string, std::vector<double>> read_csv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot read");
+  std::string line;
+  std::getline(in, line);
+  std::vector<std::string> names;
+  std::stringstream hs(line);
+  for (std::string cell; std::getline(hs, cell, ',');) names.push_back(cell);
+  std::map<std::string, std::vector<double>> cols;
+  while (std::getline(in, line)) {
+    std::stringstream ls(line);
+    std::size_t c = 0;
+    for (std::string cell; std::getline(ls, cell, ',') && c < names.size(); ++c)
+      cols[names[c]].push_back(cell.empty() ? std::nan("") : std::stod(cell));
+  }
+  return cols;
 }
 
 }  // namespace flume::test

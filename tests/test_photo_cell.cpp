@@ -5,36 +5,16 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
-#include <fstream>
-#include <map>
-#include <sstream>
 
 #include "data/lab_test.hpp"
 #include "sensors/arrival.hpp"
 #include "sensors/recorder.hpp"
+#include "support.hpp"
 
 using namespace flume;
+using flume::test::read_csv;
 
 namespace {
-
-// Columns of a CSV file with one header row (empty cells read as NaN).
-std::map<std::string, std::vector<double>> read_csv(const std::string& path) {
-  std::ifstream in(path);
-  REQUIRE(in);
-  std::string line;
-  std::getline(in, line);
-  std::vector<std::string> names;
-  std::stringstream hs(line);
-  for (std::string cell; std::getline(hs, cell, ',');) names.push_back(cell);
-  std::map<std::string, std::vector<double>> cols;
-  while (std::getline(in, line)) {
-    std::stringstream ls(line);
-    std::size_t c = 0;
-    for (std::string cell; std::getline(ls, cell, ',') && c < names.size(); ++c)
-      cols[names[c]].push_back(cell.empty() ? std::nan("") : std::stod(cell));
-  }
-  return cols;
-}
 
 const std::string ex_dir = std::string(FLUME_SOURCE_DIR) + "/../shared/lab-examples/EX";
 
@@ -57,7 +37,10 @@ TEST_CASE("a covered photo cell darkens with its first-order lag", "[sensors][ph
   INFO("crossing after " << t << " s, analytic " << t_expected << " s");
   CHECK(std::abs(t - t_expected) <= dt);
   CHECK(photo_response_delay_s(c, v_half) == Approx(t_expected).epsilon(1e-12));
-  CHECK(photo_threshold_v(c) == Approx(v_half).epsilon(1e-12));
+  // The arrival threshold: the conductance midway, reached after tau_to_dark ln 2.
+  const double v_mid_g = c.voltage_v(0.5 * (g_open + g_dark));
+  CHECK(photo_threshold_v(c) == Approx(v_mid_g).epsilon(1e-12));
+  CHECK(photo_response_delay_s(c, v_mid_g) == Approx(c.tau_to_dark_s * std::log(2.0)).epsilon(1e-12));
   // Uncovering again: back to bright much faster (tau_to_light << tau_to_dark).
   double t_up = 0;
   while (cell.advance(c.illuminance_open_lux, dt) < v_half) t_up += dt;

@@ -80,17 +80,19 @@ TEST_CASE("parameter files with a law this engine lacks are refused", "[replay][
 TEST_CASE("a test emulated with a seed and parameters, replayed with the same, agrees to zero", "[replay][twin]") {
   // Make the "logged" test: the fixture's set-up run once with seed 7.
   const std::string test_toml = slurp(kFixture + "/test.toml"), params = kFixture + "/params.toml";
-  LoggedTest test{load_lab_test(kFixture + "/test.toml"), {}};
+  TestFile test;
+  test.origin = "measured";
+  test.test = load_lab_test(kFixture + "/test.toml");
   const fs::path made = temp_dir("made");
   RunOptions ro;
   ro.output = (made / "logged.h5").string();
   ro.progress = false;
-  ro.instruments = test.lab.instruments;
-  const std::string text = replay_scene_text(test_toml, test.lab.path, slurp(params), params, 7, 1.0);
+  ro.instruments = test.test.instruments;
+  const std::string text = replay_scene_text(test_toml, test.test.path, slurp(params), params, 7, 1.0);
   REQUIRE(run_scene(parse_scene(text, "made"), ro) == kOk);
   {
     h5::File f = h5::File::open(ro.output, false);
-    test.logged = read_instruments(f.root().open_group("instruments"));
+    test.instruments = read_instruments(f.root().open_group("instruments"));
   }
   ReplayOptions o;
   o.out_dir = temp_dir("same").string();
@@ -110,7 +112,17 @@ TEST_CASE("a test emulated with a seed and parameters, replayed with the same, a
   REQUIRE(c.load);
   CHECK(c.load->error_pct == 0.0);
   CHECK(c.load->logged_n > 0.1);
-  for (const char* f : {"summary.json", "report.html"}) CHECK(fs::exists(fs::path(o.out_dir) / f));
+  for (const char* f : {"summary.json", "report.html", "emulated/seed-7.h5"}) CHECK(fs::exists(fs::path(o.out_dir) / f));
+  // The emulated test is itself a test file: replayed with its own seed and parameters, zero again.
+  const TestFile emulated = read_test_file(o.out_dir + "/emulated/seed-7.h5");
+  CHECK(emulated.origin == "emulated");
+  CHECK(emulated.scene_text.find("seed = 7") != std::string::npos);
+  ReplayOptions o2 = o;
+  o2.out_dir = temp_dir("of-emulated").string();
+  const ReplayResult twice = replay(emulated, o2);
+  REQUIRE(twice.exit_code == kOk);
+  CHECK(twice.comparison.arrival_rms_pct == 0.0);
+  CHECK(twice.comparison.lasers[0].rmse_mm == 0.0);
   const std::string summary = slurp(o.out_dir + "/summary.json");
   for (const char* key : {"arrival_error_pct", "arrival_error_rms_pct", "arrival_error_max_pct", "arrival_spread_pct",
                           "depth_rmse_mm", "force_peak_error_pct", "runtime_s"})

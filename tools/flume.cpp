@@ -2,10 +2,12 @@
 // listed in tools/runner.hpp (0 ok, 1 usage, 2 bad input, 3 diverged, 4 I/O, 130 interrupted).
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 
 #include "data/h5.hpp"
+#include "data/lab_import.hpp"
 #include "data/lab_test.hpp"
 #include "sensors/declarations.hpp"
 #include "sensors/recorder.hpp"
@@ -13,6 +15,9 @@
 #include "tools/bench_dem.hpp"
 #include "tools/bench_render.hpp"
 #include "tools/render.hpp"
+#include "tools/replay.hpp"
+#include "tools/bench_import.hpp"
+#include "tools/inspect.hpp"
 #include "tools/runner.hpp"
 
 using namespace flume;
@@ -44,6 +49,29 @@ int check(const std::string& path) {
   return kOk;
 }
 
+const char* const kImportHelp = R"(Every problem is reported with the file, the line and the column.
+Recoverable (a warning, counted in the summary and kept in the test file):
+  - an unknown key in test.toml (ignored);
+  - a log column that test.toml does not declare (kept in /raw, not imported);
+  - one missing sample (a time stamp skipped) or one empty or NaN cell: filled by linear
+    interpolation between its neighbours;
+  - a repeated time stamp: the duplicated sample is dropped;
+  - the last line cut short (fewer cells, no end of line): dropped;
+  - a photo channel stuck at the ADC limit (0 V or full scale) for 10 ms or more;
+  - a frame file not named frames/<camera>/NNNNNN.png, frames of an undeclared camera, a frame
+    number skipped (kept in /raw, not imported).
+Fatal (exit 2, one message, no output file written):
+  - test.toml missing, not TOML, a required key missing, format not "flume-lab-export/1", an
+    unknown sensor kind or any invalid value;
+  - the log missing, or a declared channel absent from its header, or a column named twice;
+  - a row with a column missing or too many (other than a cut-short last line);
+  - a cell that is not a number, or an empty time stamp;
+  - the clock going back, leaving a gap of two samples or more, or off the 1/rate_hz grid;
+  - two missing samples in a row in a channel, or over 1 % of the samples missing;
+  - a photo cell's voltage outside the ADC range 0..adc_range_v;
+  - a frame that is not a readable PNG, or not the declared camera's size.
+The layout of TEST.h5 is in data/FORMAT.md ("The test file").)";
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -71,6 +99,20 @@ int main(int argc, char** argv) {
                   "cell, cameras) instead of the scene's own; written to /instruments of the run file")
       ->check(CLI::ExistingFile);
 
+  std::string import_dir, import_out;
+  CLI::App* imp = app.add_subcommand("import", "Import a lab test (a folder in ../shared/lab-export/FORMAT.md's format:\n"
+                                               "test.toml, logger.csv, optional frames/) into one HDF5 test file.");
+  imp->add_option("dir", import_dir, "the lab export's folder")->required();
+  imp->add_option("-o,--output", import_out, "test file to write (HDF5)")->required();
+  imp->footer(kImportHelp);
+
+  std::string inspect_path;
+  bool inspect_json = false;
+  CLI::App* insp = app.add_subcommand("inspect", "Summarise a test file: instruments, rates, duration, front arrival at\n"
+                                                 "each photo cell and velocity between them, laser depths, warnings.");
+  insp->add_option("test", inspect_path, "test file (flume import, flume replay)")->required()->check(CLI::ExistingFile);
+  insp->add_flag("--json", inspect_json, "print one JSON object");
+
   std::string check_path;
   CLI::App* chk = app.add_subcommand("check", "Validate a scene and print what it compiles to (time step, Tb, ...).");
   chk->add_option("scene", check_path, "scene file (TOML); omitted: the embedded demo scene");
@@ -83,6 +125,23 @@ int main(int argc, char** argv) {
   rnd->add_option("run", render_run_path, "run file (RUN.h5)")->required()->check(CLI::ExistingFile);
   rnd->add_option("--camera", render_camera, "camera id, as declared in the run's scene or lab test")->required();
   rnd->add_option("-o,--output", render_out, "output folder")->required();
+
+  ReplayOptions rpopt;
+  std::string replay_path;
+  CLI::App* rep = app.add_subcommand(
+      "replay", "Replay a test file (flume import) virtually: build its scene from the metadata, run an ensemble\n"
+                "of packings with --params (or the defaults of data/REPLAY.md), emulate every logged instrument\n"
+                "and compare. Writes OUT/summary.json, OUT/report.html, OUT/emulated/seed-N.h5 (emulated tests)\n"
+                "and OUT/runs/seed-N.h5; rerunning after an interruption reuses or resumes the members.");
+  rep->add_option("test", replay_path, "test file (TEST.h5)")->required()->check(CLI::ExistingFile);
+  rep->add_option("-o,--output", rpopt.out_dir, "output folder")->required();
+  rep->add_option("--params", rpopt.params_path, "contact parameters (TOML; a reference-run.toml is accepted as it is)")
+      ->check(CLI::ExistingFile);
+  rep->add_option("--seeds", rpopt.seeds, "packings in the ensemble")->capture_default_str()->check(CLI::Range(1, 1000));
+  rep->add_option("--first-seed", rpopt.first_seed, "seed of the first packing")->capture_default_str();
+  rep->add_option("--threads", rpopt.threads, "OpenMP threads per run (default: all cores)");
+  bool replay_quiet = false;
+  rep->add_flag("-q,--quiet", replay_quiet, "no progress lines");
 
   CLI::App* bench = app.add_subcommand("bench", "Benchmarks (speed is measured here, never in tests).");
   bench->require_subcommand(1);
@@ -107,6 +166,12 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 1.0 / 200));
   brender->add_option("--png", bropt.png, "write one frame to this PNG file");
   brender->add_flag("--json", bropt.json, "print one JSON object");
+  BenchImportOptions biopt;
+  CLI::App* bimp = bench->add_subcommand("import", "Import a synthesised lab export (EX's test.toml plus four photo cells,\n"
+                                                   "16 channels at 10 kHz) and write its test file.");
+  bimp->add_option("-m,--minutes", biopt.minutes, "minutes of log")->capture_default_str();
+  bimp->add_option("-r,--repeats", biopt.repeats, "timed imports (median reported)")->capture_default_str();
+  bimp->add_flag("--json", biopt.json, "print one JSON object");
 
   try {
     app.parse(argc, argv);
@@ -123,6 +188,31 @@ int main(int argc, char** argv) {
       if (!instruments_from.empty()) ropt.instruments = load_lab_test(instruments_from).instruments;
       return run_scene(scene, ropt);
     }
+    if (*imp) {
+      const TestFile t = import_lab_export(import_dir);
+      write_test_file(import_out, t);
+      std::size_t samples = t.instruments.empty() ? 0 : t.instruments.front().time_s.size();
+      std::printf("%s: imported test \"%s\" into %s: %zu instruments, %zu samples each, %zu camera(s), %zu raw files\n",
+                  import_dir.c_str(), t.test.id.c_str(), import_out.c_str(), t.instruments.size(), samples,
+                  t.frames.size(), t.raw.size());
+      std::printf("%zu warning(s)\n", t.warnings.size());
+      constexpr std::size_t kShown = 20;  // a log with thousands of faults must not flood the terminal
+      for (std::size_t k = 0; k < std::min(kShown, t.warnings.size()); ++k)
+        std::printf("  warning: %s\n", t.warnings[k].c_str());
+      if (t.warnings.size() > kShown)
+        std::printf("  ... and %zu more: flume inspect %s lists them all\n", t.warnings.size() - kShown, import_out.c_str());
+      return kOk;
+    }
+    if (*insp) return inspect_test(inspect_path, inspect_json);
+    if (*rep) {
+      rpopt.progress = !replay_quiet;
+      const ReplayResult r = replay(read_test_file(replay_path), rpopt);
+      if (r.exit_code != kOk) return r.exit_code;
+      std::printf("%s: arrival error RMS %.2f %%, max %.2f %% over %zu cells; %s/summary.json, %s/report.html\n",
+                  replay_path.c_str(), r.comparison.arrival_rms_pct, r.comparison.arrival_max_pct,
+                  r.comparison.cells.size(), rpopt.out_dir.c_str(), rpopt.out_dir.c_str());
+      return kOk;
+    }
     if (*chk) return check(check_path);
     if (*rnd) return render_run(render_run_path, render_camera, render_out) > 0 ? kOk : kIoError;
     if (*show) {
@@ -134,6 +224,10 @@ int main(int argc, char** argv) {
       return bench_dem(bopt);
     }
     if (*brender) return bench_render(bropt);
+    if (*bimp) return bench_import(biopt);
+  } catch (const ImportError& e) {
+    std::cerr << "flume import: " << e.what() << "\n";
+    return kBadInput;
   } catch (const SceneError& e) {
     std::cerr << "flume: invalid scene: " << e.what() << "\n";
     return kBadInput;

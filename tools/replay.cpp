@@ -104,14 +104,14 @@ std::vector<double> smoothed(const std::vector<double>& t, const std::vector<dou
   return out;
 }
 
-std::string report_html(const LoggedTest& test, const Ensemble& ensemble, const Comparison& c, const ReplayOptions& o,
+std::string report_html(const TestFile& test, const Ensemble& ensemble, const Comparison& c, const ReplayOptions& o,
                         double runtime_s) {
-  const InstrumentSet& decl = test.lab.instruments;
+  const InstrumentSet& decl = test.test.instruments;
   std::ostringstream h;
-  h << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>flume replay: " << html_escape(test.lab.id)
+  h << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>flume replay: " << html_escape(test.test.id)
     << "</title>\n<style>body{font-family:sans-serif;max-width:1000px;margin:1em auto}table{border-collapse:collapse}"
        "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}th{background:#f4f4f4}</style></head><body>\n";
-  h << "<h1>Replay of " << html_escape(test.lab.id) << "</h1>\n<p>" << ensemble.size() << " packing seeds from "
+  h << "<h1>Replay of " << html_escape(test.test.id) << "</h1>\n<p>" << ensemble.size() << " packing seeds from "
     << o.first_seed << "; parameters: " << html_escape(o.params_path.empty() ? "the defaults (data/REPLAY.md)" : o.params_path)
     << "; " << json_number(runtime_s) << " s. Arrivals are read from the signals alone: the first sample from which a "
        "cell stays below the midpoint of its open and covered voltages for 5 ms (sensors/arrival.hpp); errors are in "
@@ -160,7 +160,7 @@ std::string report_html(const LoggedTest& test, const Ensemble& ensemble, const 
 
   h << "<h2>Photo cells</h2>\n";
   for (const PhotoDecl& p : decl.photo) {
-    const InstrumentRecord* lr = find(test.logged, p.id);
+    const InstrumentRecord* lr = find(test.instruments, p.id);
     if (!lr) continue;
     Plot plot{p.id + " (x = " + json_number(p.x_m) + " m)", "time since release [s]", "voltage [V]"};
     plot.bands = {band_of(ensemble, p.id, false, "emulated range")};
@@ -178,7 +178,7 @@ std::string report_html(const LoggedTest& test, const Ensemble& ensemble, const 
         << json_number(d.logged_max_mm) << "</td><td>" << json_number(d.emulated_max_mm) << "</td></tr>\n";
     h << "</table>\n";
     for (const auto& d : c.lasers) {
-      const InstrumentRecord* lr = find(test.logged, d.id);
+      const InstrumentRecord* lr = find(test.instruments, d.id);
       Plot plot{d.id + " depth (x = " + json_number(d.x_m) + " m)", "time since release [s]", "flow depth [mm]"};
       plot.bands = {band_of(ensemble, d.id, true, "emulated range")};
       plot.lines = {{"logged", lr->time_s, depth_of(*lr), "#000000", 0.8}};
@@ -190,7 +190,7 @@ std::string report_html(const LoggedTest& test, const Ensemble& ensemble, const 
     h << "<h2>Barrier load</h2>\n<p>Peak of the load averaged over " << kPeakWindow_s * 1e3 << " ms: logged "
       << json_number(p.logged_n) << " N, emulated " << json_number(p.mean_n) << " +- " << json_number(p.spread_n)
       << " N; error " << json_number(p.error_pct) << " % (spread " << json_number(p.spread_pct) << " %).</p>\n";
-    const InstrumentRecord* lr = find(test.logged, p.id);
+    const InstrumentRecord* lr = find(test.instruments, p.id);
     Plot plot{p.id + ", averaged over 10 ms", "time since release [s]", "load [N]"};
     int k = 0;
     for (const auto& member : ensemble)
@@ -236,18 +236,18 @@ std::string summary_json(const Comparison& c, const ReplayOptions& o, double run
   return j.str();
 }
 
-ReplayResult replay(const LoggedTest& test, const ReplayOptions& o) {
+ReplayResult replay(const TestFile& test, const ReplayOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   const std::string params = o.params_path.empty() ? "" : read_text_file(o.params_path);
   double logged_s = 0;
-  for (const auto& r : test.logged)
+  for (const auto& r : test.instruments)
     if (!r.time_s.empty()) logged_s = std::max(logged_s, r.time_s.back());
   fs::create_directories(fs::path(o.out_dir) / "runs");
   ReplayResult result;
   Ensemble ensemble;
   for (int k = 0; k < o.seeds; ++k) {
     const std::uint64_t seed = o.first_seed + std::uint64_t(k);
-    const std::string text = replay_scene_text(test.lab.text, test.lab.path, params, o.params_path, seed, logged_s);
+    const std::string text = replay_scene_text(test.test.text, test.test.path, params, o.params_path, seed, logged_s);
     const std::string run = (fs::path(o.out_dir) / "runs" / ("seed-" + std::to_string(seed) + ".h5")).string();
     if (finished_with(run, text)) {
       spdlog::info("seed {}: reusing {}", seed, run);
@@ -256,22 +256,32 @@ ReplayResult replay(const LoggedTest& test, const ReplayOptions& o) {
       ro.output = run;
       ro.threads = o.threads;
       ro.progress = o.progress;
-      ro.instruments = test.lab.instruments;
+      ro.instruments = test.test.instruments;
       ro.resume = fs::exists(checkpoint_path(run));
       spdlog::info("seed {} of {}: {}{}", k + 1, o.seeds, run, ro.resume ? " (resuming)" : "");
-      const int code = run_scene(parse_scene(text, test.lab.id + " replay, seed " + std::to_string(seed)), ro);
+      const int code = run_scene(parse_scene(text, test.test.id + " replay, seed " + std::to_string(seed)), ro);
       if (code != kOk) {
         result.exit_code = code;
         return result;
       }
     }
-    h5::File f = h5::File::open(run, false);
-    ensemble.push_back(read_instruments(f.root().open_group("instruments")));
+    {
+      h5::File f = h5::File::open(run, false);
+      ensemble.push_back(read_instruments(f.root().open_group("instruments")));
+    }
+    // The member as an emulated test, in the layout of a measured one (and replayable as one).
+    TestFile emulated;
+    emulated.origin = "emulated";
+    emulated.test = test.test;
+    emulated.scene_text = text;
+    emulated.instruments = ensemble.back();
+    fs::create_directories(fs::path(o.out_dir) / "emulated");
+    write_test_file((fs::path(o.out_dir) / "emulated" / ("seed-" + std::to_string(seed) + ".h5")).string(), emulated);
   }
-  result.comparison = compare(test.lab.instruments, test.logged, ensemble);
+  result.comparison = compare(test.test.instruments, test.instruments, ensemble);
   result.runtime_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   write_file_atomically((fs::path(o.out_dir) / "summary.json").string(),
-                        summary_json(result.comparison, o, result.runtime_s, test.lab.id));
+                        summary_json(result.comparison, o, result.runtime_s, test.test.id));
   write_file_atomically((fs::path(o.out_dir) / "report.html").string(),
                         report_html(test, ensemble, result.comparison, o, result.runtime_s));
   return result;

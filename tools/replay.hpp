@@ -9,15 +9,9 @@
 #include <vector>
 
 #include "data/compare.hpp"
-#include "data/lab_test.hpp"
-#include "sensors/record.hpp"
+#include "data/test_file.hpp"
 
 namespace flume {
-
-struct LoggedTest {
-  LabTest lab;                            // test.toml, parsed; lab.text is verbatim
-  std::vector<InstrumentRecord> logged;   // the logged signals, time since release
-};
 
 struct ReplayOptions {
   std::string out_dir;
@@ -34,7 +28,9 @@ struct ReplayResult {
   double runtime_s = 0;
 };
 
-ReplayResult replay(const LoggedTest& test, const ReplayOptions& options);
+// `test`: a measured or emulated test file's contents (read_test_file); its instruments are the
+// logged signals, time since release.
+ReplayResult replay(const TestFile& test, const ReplayOptions& options);
 
 // summary.json, as written (keys in data/REPLAY.md).
 std::string summary_json(const Comparison& c, const ReplayOptions& o, double runtime_s, const std::string& test_id);
