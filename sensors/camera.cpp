@@ -143,7 +143,8 @@ struct InView {
   float x, y;          // X/Z, Y/Z of the centre
   float z_m, inv_z_m;  // camera-frame Z and 1/Z
   float rho;           // angular radius r/Z
-  float reach_px;      // a bound on the footprint's reach from (u, v) over the exposure
+  float reach_px;      // a bound on the footprint's reach from its centre (the rim included)
+  float motion_px;     // a bound on the centre's motion over the exposure
   std::int32_t p;      // index in the state
 };
 
@@ -208,7 +209,9 @@ void draw_block(const Block& b, const Vec3& offset_m, const Eigen::Matrix3d& rot
 
 // One grain into one sub-frame: an ellipse (the sphere's image through the local lens Jacobian)
 // with an antialiased rim, Lambert-shaded from its normal, depth-tested per pixel against the
-// sphere's own surface so that touching grains intersect where they should.
+// sphere's own surface so that touching grains intersect where they should. The normal is
+// computed per pixel (a square root or two) rather than read from sprites precomputed by radius:
+// as cheap as the lookup, and exact for any size, sub-pixel position and lens-stretched shape.
 inline void draw_splat(const Splat& s, int index, float time_s, const float* transmission, int w, int h,
                        std::uint8_t* bgr, float* depth_m, std::int32_t* owner) {
   const float cu = s.u_px + s.vel_u_px_s * time_s, cv = s.v_px + s.vel_v_px_s * time_s;
@@ -458,16 +461,18 @@ void CameraRenderer::render(const State& state, std::int64_t frame_index, std::u
   // everything else branch-free in float over the block, which the compiler vectorises, then the
   // grains kept are appended.
   const float cone = float(1.02 * visible_radius_), near_m = float(kNearM), exposure = float(exposure_s);
-  // A footprint reaches at most max(the lens' largest gain x rho, the smallest footprint) plus
-  // the rim from its centre, and moves at most the largest gain x its motion over the exposure.
+  // A footprint's longest semi-axis is at most max(the lens' largest gain x rho, the smallest
+  // footprint stretched by the lens' anisotropy), and its rim half a pixel stretched likewise; the
+  // centre moves at most the largest gain x its motion over the exposure.
   const float gain = float(lens_gain_max_px_), footprint_min_px = float(kMinFootprintPx * lens_anisotropy_max_);
+  const float rim_px = float(0.5 * lens_anisotropy_max_);
   const float u_max = float(w - 1), v_max = float(h - 1);
   float fastest2 = 0;  // the largest bound on |d(X/Z, Y/Z)/dt|, squared
   float z_lo = std::numeric_limits<float>::infinity(), z_hi = 0;
   constexpr std::size_t kBlock = 256;
   alignas(16) float bx[kBlock], by[kBlock], bz[kBlock], br[kBlock], bs2[kBlock];
   alignas(16) float bu[kBlock], bv[kBlock], bnx[kBlock], bny[kBlock], binvz[kBlock], brho[kBlock], breach[kBlock],
-      bspeed2[kBlock];
+      bmotion[kBlock], bspeed2[kBlock];
   alignas(16) std::int32_t bkeep[kBlock];
   for (std::size_t first = 0; first < state.size(); first += kBlock) {
     const std::size_t count = std::min(kBlock, state.size() - first);
@@ -486,16 +491,18 @@ void CameraRenderer::render(const State& state, std::int64_t frame_index, std::u
       const Distorted<float> centre = distort(lens_, x, y);
       const float u = centre.u, v = centre.v;
       const float footprint_px = gain * rho > footprint_min_px ? gain * rho : footprint_min_px;
-      const float reach_px = footprint_px + 0.5f + gain * motion;
-      const std::int32_t keep = (z - br[j] >= near_m) & (r2 <= (cone + reach) * (cone + reach)) &
-                                (u + reach_px >= 0) & (u - reach_px <= u_max) & (v + reach_px >= 0) & (v - reach_px <= v_max);
+      const float reach_px = footprint_px + rim_px, motion_px = gain * motion, extent_px = reach_px + motion_px;
+      const std::int32_t keep = (z - br[j] >= near_m) & (r2 <= (cone + reach) * (cone + reach)) & (u + extent_px >= 0) &
+                                (u - extent_px <= u_max) & (v + extent_px >= 0) & (v - extent_px <= v_max);
       bu[j] = u, bv[j] = v, bnx[j] = x, bny[j] = y, binvz[j] = inv_z, brho[j] = rho, breach[j] = reach_px;
+      bmotion[j] = motion_px;
       bspeed2[j] = speed2;
       bkeep[j] = keep;
     }
     for (std::size_t j = 0; j < count; ++j) {
       if (!bkeep[j]) continue;
-      S.in_view.push_back({bu[j], bv[j], bnx[j], bny[j], bz[j], binvz[j], brho[j], breach[j], std::int32_t(first + j)});
+      S.in_view.push_back(
+          {bu[j], bv[j], bnx[j], bny[j], bz[j], binvz[j], brho[j], breach[j], bmotion[j], std::int32_t(first + j)});
       fastest2 = std::max(fastest2, bspeed2[j]);
       z_lo = std::min(z_lo, bz[j]), z_hi = std::max(z_hi, bz[j]);
     }
@@ -533,11 +540,13 @@ void CameraRenderer::render(const State& state, std::int64_t frame_index, std::u
                    bgr, depth);
   }
   S.splats.clear();
+  const float latest_sample = float(1 - 0.5 / subframes);  // into the exposure, as a fraction
   for (const InView& g : S.nearest_first) {
-    // Hidden? If everything in the box that surely holds its footprint over the exposure is
-    // nearer already, nothing else need be computed for this grain.
-    const int x0 = std::max(0, int(std::ceil(g.u_px - g.reach_px))), x1 = std::min(w - 1, int(std::floor(g.u_px + g.reach_px)));
-    const int y0 = std::max(0, int(std::ceil(g.v_px - g.reach_px))), y1 = std::min(h - 1, int(std::floor(g.v_px + g.reach_px)));
+    // Hidden? If everything in the box that surely holds its footprint at every sample of the
+    // exposure is nearer already, nothing else need be computed for this grain.
+    const float reach = g.reach_px + g.motion_px * latest_sample;
+    const int x0 = std::max(0, int(std::ceil(g.u_px - reach))), x1 = std::min(w - 1, int(std::floor(g.u_px + reach)));
+    const int y0 = std::max(0, int(std::ceil(g.v_px - reach))), y1 = std::min(h - 1, int(std::floor(g.v_px + reach)));
     const float z_front = g.z_m * (1 - g.rho);
     bool seen = false;
     for (int k = 0; k < subframes && !seen; ++k) {

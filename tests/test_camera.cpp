@@ -11,6 +11,7 @@
 
 #include <filesystem>
 #include <numbers>
+#include <thread>
 
 #include "sensors/camera.hpp"
 #include "sim/fill.hpp"
@@ -312,9 +313,12 @@ TEST_CASE("re-rendering a state gives the same bytes; the noise is counter-based
   REQUIRE(a.image.isContinuous());
   CHECK(std::equal(a.image.datastart, a.image.dataend, b.image.datastart));
   CHECK(cv::norm(a.truth_coverage, b.truth_coverage, cv::NORM_INF) == 0);
-  // A renderer built anew, and another thread's scratch buffers, change nothing.
+  // A renderer built anew, and another thread (with its own scratch buffers), change nothing.
   const CameraRenderer again(d, m);
   CHECK(cv::norm(again.render(moving, 7, 42).image, a.image, cv::NORM_INF) == 0);
+  CameraFrame elsewhere;
+  std::thread([&] { elsewhere = camera.render(moving, 7, 42); }).join();
+  CHECK(cv::norm(elsewhere.image, a.image, cv::NORM_INF) == 0);
   // Frame index and seed choose the noise.
   CHECK(cv::norm(camera.render(moving, 8, 42).image, a.image, cv::NORM_INF) > 0);
   CHECK(cv::norm(camera.render(moving, 7, 43).image, a.image, cv::NORM_INF) > 0);

@@ -8,7 +8,6 @@
 #include <cmath>
 #include <cstdio>
 #include <iostream>
-#include <numbers>
 #include <stdexcept>
 
 #include "sensors/camera.hpp"
@@ -17,7 +16,7 @@
 namespace flume {
 namespace {
 
-constexpr double kDiameter = 0.005, kInclineDeg = 26.0;
+constexpr double kDiameter = 0.005;
 
 // The lab's flume as the paper describes it: 5 m long, 0.2 m wide, acrylic side walls, a gate at
 // x = 0, two staggered baffle rows and a terminal barrier. Only its geometry is used: the grains
@@ -71,10 +70,10 @@ double median(std::vector<double> v) {
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
-// A surge of 5 mm grains on a jittered lattice (no overlaps, no DEM run): deepest (60 mm) far
-// behind the front, thinning to a few layers at the front, which has reached the first baffle row.
-// Velocities: 3 m/s at the surface down the slope, a shear profile to 1 m/s at the base, plus
-// random agitation of 0.15 m/s.
+// A surge of 5 mm grains on a jittered lattice (no overlaps, no DEM run): 12 layers (60 mm) deep
+// behind, thinning to 2 at the front, which has reached the first baffle row; 0.9 m long for
+// 65,000 grains. Velocities: 3 m/s at the surface down the slope, a shear profile to 1 m/s at the
+// base, plus random agitation of 0.15 m/s.
 State bench_layer(const Model& model, int particles) {
   const double spacing = 1.04 * kDiameter, r = 0.5 * kDiameter;
   const int across = int(std::floor(model.width_m / spacing));
@@ -89,7 +88,7 @@ State bench_layer(const Model& model, int particles) {
       for (int j = 0; j < across && int(x.size()) < particles; ++j) {
         auto jitter = [&] { return 0.015 * kDiameter * (rng.uniform() - 0.5); };
         const Vec3 p(xs + jitter(), (j + 0.5) * spacing + jitter(), r + k * spacing + jitter());
-        const double depth = (k + 0.5) / layers, speed = 1.0 + 2.0 * (1 - std::pow(1 - depth, 2.0));
+        const double height = (k + 0.5) / layers, speed = 1.0 + 2.0 * (1 - (1 - height) * (1 - height));
         x.push_back(p);
         v.push_back(Vec3(speed, 0, 0) + 0.15 * Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5) * 2.0);
       }
@@ -103,8 +102,8 @@ State bench_layer(const Model& model, int particles) {
 // A camera level with the lab floor (the flume appears inclined at 26 degrees), 4 m from the near
 // side wall, seeing the flume from the container to the end: 640 x 480, 200 frames/s, a mildly
 // barrel-distorted wide lens.
-CameraDecl side_camera(double exposure_s) {
-  const double th = kInclineDeg * std::numbers::pi / 180, distance_m = 4.0;
+CameraDecl side_camera(const Model& model, double exposure_s) {
+  const double th = std::atan2(model.gravity_m_s2.x(), -model.gravity_m_s2.z()), distance_m = 4.0;
   // Camera axes in the flume frame: right = lab horizontal downstream, down = gravity, forward = +y.
   const cv::Matx33d R(std::cos(th), 0, std::sin(th), std::sin(th), 0, -std::cos(th), 0, 1, 0);
   cv::Vec3d rvec;
@@ -126,7 +125,7 @@ CameraDecl side_camera(double exposure_s) {
 int bench_render(const BenchRenderOptions& opt) {
   const Model model = compile_model(parse_scene(kFlumeScene, "bench render flume"));
   const State state = bench_layer(model, opt.particles);
-  const CameraRenderer camera(side_camera(opt.exposure_s), model);
+  const CameraRenderer camera(side_camera(model, opt.exposure_s), model);
   const CameraDecl& d = camera.decl();
 
   // The blur the frames carry: the longest image streak over the exposure.
