@@ -3,6 +3,7 @@
 // real simulated chute flow against the truth the camera reports and the simulation's own grain
 // velocities; bit-identical re-renders and the noise it adds; refused declarations.
 #include <catch2/catch.hpp>
+#include <omp.h>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -246,6 +247,13 @@ CameraDecl chute_camera() {
 }  // namespace
 
 TEST_CASE("dense optical flow on side-view frames of a chute flow recovers its surface velocity", "[camera][flow]") {
+  // One thread: 3000 grains are too few for a second to pay, and on a busy machine its barriers
+  // cost several times the run (the run is the same bits for any thread count).
+  struct OneThread {
+    int before = omp_get_max_threads();
+    OneThread() { omp_set_num_threads(1); }
+    ~OneThread() { omp_set_num_threads(before); }
+  } one_thread;
   const Model m = chute_model();
   State s = make_initial_state(m);
   initialize(m, s);
