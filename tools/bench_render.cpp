@@ -138,9 +138,7 @@ int bench_render(const BenchRenderOptions& opt) {
   camera.render(state, 0, 1, frame);  // warm-up: sizes the buffers
   if (!opt.png.empty() && !cv::imwrite(opt.png, frame.image))
     throw std::runtime_error("bench render: cannot write " + opt.png);
-  double covered = 0;
-  for (int k = 0; k < frame.truth_coverage.rows * frame.truth_coverage.cols; ++k) covered += frame.truth_coverage.at<float>(k);
-  covered /= double(frame.truth_coverage.total());
+  const double covered = cv::mean(frame.truth_coverage)[0];  // the fraction of pixels showing grains
 
   std::vector<double> runs;
   for (int r = 0; r < opt.repeats; ++r) {
