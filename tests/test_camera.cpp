@@ -3,6 +3,7 @@
 // real simulated chute flow against the truth the camera reports and the simulation's own grain
 // velocities; bit-identical re-renders and the noise it adds; refused declarations.
 #include <catch2/catch.hpp>
+#include <omp.h>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -11,6 +12,7 @@
 
 #include <filesystem>
 #include <numbers>
+#include <thread>
 
 #include "sensors/camera.hpp"
 #include "sim/fill.hpp"
@@ -245,6 +247,13 @@ CameraDecl chute_camera() {
 }  // namespace
 
 TEST_CASE("dense optical flow on side-view frames of a chute flow recovers its surface velocity", "[camera][flow]") {
+  // One thread: 3000 grains are too few for a second to pay, and on a busy machine its barriers
+  // cost several times the run (the run is the same bits for any thread count).
+  struct OneThread {
+    int before = omp_get_max_threads();
+    OneThread() { omp_set_num_threads(1); }
+    ~OneThread() { omp_set_num_threads(before); }
+  } one_thread;
   const Model m = chute_model();
   State s = make_initial_state(m);
   initialize(m, s);
@@ -312,9 +321,12 @@ TEST_CASE("re-rendering a state gives the same bytes; the noise is counter-based
   REQUIRE(a.image.isContinuous());
   CHECK(std::equal(a.image.datastart, a.image.dataend, b.image.datastart));
   CHECK(cv::norm(a.truth_coverage, b.truth_coverage, cv::NORM_INF) == 0);
-  // A renderer built anew, and another thread's scratch buffers, change nothing.
+  // A renderer built anew, and another thread (with its own scratch buffers), change nothing.
   const CameraRenderer again(d, m);
   CHECK(cv::norm(again.render(moving, 7, 42).image, a.image, cv::NORM_INF) == 0);
+  CameraFrame elsewhere;
+  std::thread([&] { elsewhere = camera.render(moving, 7, 42); }).join();
+  CHECK(cv::norm(elsewhere.image, a.image, cv::NORM_INF) == 0);
   // Frame index and seed choose the noise.
   CHECK(cv::norm(camera.render(moving, 8, 42).image, a.image, cv::NORM_INF) > 0);
   CHECK(cv::norm(camera.render(moving, 7, 43).image, a.image, cv::NORM_INF) > 0);
