@@ -592,7 +592,9 @@ TEST_CASE("inspect summarises EX", "[import][inspect]") {
   CHECK(s.to_s == Approx(2.4999).margin(1e-9));
   REQUIRE(s.arrivals.size() == 10);
   CHECK(s.arrivals[0].id == "P01");
-  CHECK(s.arrivals[0].threshold_v == Approx(0.5 * (s.arrivals[0].open_v + s.arrivals[0].covered_v)));
+  // The threshold lies between the steady levels, nearer the open one (the conductance midpoint).
+  CHECK(s.arrivals[0].threshold_v < s.arrivals[0].open_v);
+  CHECK(s.arrivals[0].threshold_v > 0.5 * (s.arrivals[0].open_v + s.arrivals[0].covered_v));
   for (std::size_t k = 0; k < s.velocities.size(); ++k) {
     const VelocityLine& v = s.velocities[k];
     CHECK(v.velocity_m_s == Approx(v.distance_m / v.time_s));

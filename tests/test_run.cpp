@@ -214,8 +214,9 @@ tvec_m = [-0.25, 0.05, 0.6]
   CHECK(cam.kind == "camera");
   CHECK(cam.time_s.size() == 41);
   REQUIRE(cam.truth.size() == 2);
-  REQUIRE(cam.truth[0].first == "coverage");
-  CHECK(cam.truth[0].second.size() == 41 * 8 * 10);  // (frames, 120 / 16 -> 8, 160 / 16 -> 10)
+  const auto coverage = std::find_if(cam.truth.begin(), cam.truth.end(), [](auto& t) { return t.first == "coverage"; });
+  REQUIRE(coverage != cam.truth.end());
+  CHECK(coverage->second.size() == 41 * 8 * 10);  // (frames, 120 / 16 -> 8, 160 / 16 -> 10)
 
   const fs::path again = fs::temp_directory_path() / "flume-test-run" / "rendered";
   fs::remove_all(again);
@@ -269,8 +270,10 @@ TEST_CASE("the run file holds the scene, snapshots and series", "[run][output]")
     for (const auto& [name, v] : r.truth) CHECK(v.size() == r.time_s.size());
   }
   // The load cell's truth is the barrier load of the series, at the logger's ticks.
-  const std::vector<double>& load = inst[0].truth[0].second;
-  REQUIRE(inst[0].kind == "load");
+  const auto cell = std::find_if(inst.begin(), inst.end(), [](auto& r) { return r.kind == "load"; });
+  REQUIRE(cell != inst.end());
+  REQUIRE(cell->truth[0].first == "force_normal_n");
+  const std::vector<double>& load = cell->truth[0].second;
   const std::vector<double> every_step = b.read_doubles("force_normal_n");
   const std::size_t per_tick = std::size_t(std::llround(1.0 / (2000 * m.dt_s)));
   CHECK(load[100] == every_step[100 * per_tick]);
