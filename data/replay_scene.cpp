@@ -139,7 +139,7 @@ std::string replay_scene_text(const std::string& test_toml, const std::string& t
     if (auto s = r.opt_number("settle_s")) initial.insert_or_assign("settle_s", *s);
     auto gate_s = r.opt_number("gate_lift_s"), after_s = r.opt_number("run_after_gate_s");
     if (gate_s) gate.insert("lift_duration_s", *gate_s);
-    if (gate_s && after_s) run_s = *gate_s + *after_s;
+    if (gate_s && after_s) run_s = std::max(run_s, *gate_s + *after_s);
     r.finish();
   }
   toml::table time;

@@ -18,9 +18,9 @@ struct ReplayDefaults {
   double snapshot_hz = 10;        // replays are about signals; snapshots only for a look
 };
 
-// Returns the scene as TOML text (parse_scene validates it). `duration_s` is used unless the
-// parameter file's [procedure] says how long the reference ran. Throws SceneError naming the
-// file and the key.
+// Returns the scene as TOML text (parse_scene validates it). It runs for `duration_s`, or as long
+// as the parameter file's [procedure] says the reference ran, whichever is longer. Throws
+// SceneError naming the file and the key.
 std::string replay_scene_text(const std::string& test_toml, const std::string& test_source,
                               const std::string& params_toml, const std::string& params_source, std::uint64_t seed,
                               double duration_s, const ReplayDefaults& defaults = {});

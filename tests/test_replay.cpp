@@ -37,7 +37,7 @@ fs::path temp_dir(const std::string& name) {
 
 TEST_CASE("the replay scene of EX with its reference-run.toml is the scene LIGGGHTS ran", "[replay][scene]") {
   const std::string test = slurp(kShared + "/EX/test.toml"), params = slurp(kShared + "/EX/reference-run.toml");
-  const Scene s = parse_scene(replay_scene_text(test, "EX/test.toml", params, "EX/reference-run.toml", 4, 9.9), "ex");
+  const Scene s = parse_scene(replay_scene_text(test, "EX/test.toml", params, "EX/reference-run.toml", 4, 1.0), "ex");
   const Scene ex = load_scene(std::string(FLUME_SOURCE_DIR) + "/data/scenes/ex.toml");  // written by hand from it
   CHECK(s.material.counts == ex.material.counts);
   CHECK(s.material.diameters_m == ex.material.diameters_m);
@@ -48,7 +48,7 @@ TEST_CASE("the replay scene of EX with its reference-run.toml is the scene LIGGG
   CHECK(s.time.dt_s == ex.time.dt_s);
   CHECK(s.gate->lift_duration_s == ex.gate->lift_duration_s);
   CHECK(s.initial.settle_s == ex.initial.settle_s);
-  CHECK(s.run.duration_s == Approx(ex.run.duration_s));  // from [procedure], not the 9.9 s offered
+  CHECK(s.run.duration_s == Approx(ex.run.duration_s));  // from [procedure]: longer than the 1.0 s offered
   CHECK(s.run.seed == 4);
   CHECK(s.flume.inclination_deg == ex.flume.inclination_deg);
   // Without parameters: the test's own material (three sizes over its range, to its mass).

@@ -7,11 +7,18 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <iostream>
 #include <stdexcept>
 
+#include <unistd.h>
+
+#include "data/h5.hpp"
 #include "sensors/camera.hpp"
 #include "sim/fill.hpp"
+#include "tools/bench_util.hpp"
+#include "tools/json.hpp"
+#include "tools/runner.hpp"
 
 namespace flume {
 namespace {
@@ -63,12 +70,6 @@ fill_height_m = 0.3
 [run]
 duration_s = 2.0
 )";
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 
 // A surge of 5 mm grains on a jittered lattice (no overlaps, no DEM run): 12 layers (60 mm) deep
 // behind, thinning to 2 at the front, which has reached the first baffle row; 0.9 m long for
@@ -122,6 +123,7 @@ CameraDecl side_camera(const Model& model, double exposure_s) {
 
 }  // namespace
 
+
 int bench_render(const BenchRenderOptions& opt) {
   const Model model = compile_model(parse_scene(kFlumeScene, "bench render flume"));
   const State state = bench_layer(model, opt.particles);
@@ -149,17 +151,44 @@ int bench_render(const BenchRenderOptions& opt) {
     if (!opt.json) std::cerr << "  run " << r + 1 << ": " << runs.back() << " frames/s\n";
   }
   const double fps = median(runs);
+
+  // The instruments in a run: their wall time against the DEM's, as the run file records them.
+  double instruments_fraction = NAN, dem_s = NAN, instruments_s = NAN;
+  if (opt.instruments) {
+    Scene scene = opt.instruments_scene.empty() ? parse_scene(default_scene_text(), "<default scene>")
+                                                : load_scene(opt.instruments_scene);
+    scene.run.duration_s = opt.instruments_run_s;
+    const auto dir = std::filesystem::temp_directory_path() / ("flume-bench-render-" + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir);
+    RunOptions ro;
+    ro.output = (dir / "run.h5").string();
+    ro.progress = false;
+    if (run_scene(scene, ro) != kOk) throw std::runtime_error("bench render: the instruments run failed");
+    {
+      h5::File f = h5::File::open(ro.output, false);
+      dem_s = f.root().attr_double("dem_wall_s");
+      instruments_s = f.root().attr_double("instruments_wall_s");
+    }
+    instruments_fraction = instruments_s / dem_s;
+    std::filesystem::remove_all(dir);
+  }
   if (opt.json) {
     std::printf("{\"frames_per_s\": %.6g, \"particles\": %zu, \"width_px\": %d, \"height_px\": %d, \"frames\": %d, "
                 "\"repeats\": %d, \"runs_frames_per_s\": [",
                 fps, state.size(), d.width_px, d.height_px, opt.frames, opt.repeats);
     for (std::size_t r = 0; r < runs.size(); ++r) std::printf("%s%.6g", r ? ", " : "", runs[r]);
-    std::printf("], \"threads\": 1, \"exposure_s\": %.6g, \"max_blur_px\": %.4g, \"grain_pixel_fraction\": %.4g}\n",
-                d.exposure_s, blur_px, covered);
+    std::printf("], \"threads\": 1, \"exposure_s\": %.6g, \"max_blur_px\": %.4g, \"grain_pixel_fraction\": %.4g, "
+                "\"instruments_fraction_of_dem\": %s, \"instruments_s\": %s, \"dem_s\": %s}\n",
+                d.exposure_s, blur_px, covered, json_number(instruments_fraction).c_str(),
+                json_number(instruments_s).c_str(), json_number(dem_s).c_str());
   } else {
     std::printf("camera %dx%d, %zu grains, exposure %.3g ms (longest streak %.2f px), grains on %.1f %% of the frame\n",
                 d.width_px, d.height_px, state.size(), 1e3 * d.exposure_s, blur_px, 100 * covered);
     std::printf("  %.1f frames/s on one thread (median of %d runs of %d frames)\n", fps, opt.repeats, opt.frames);
+    if (opt.instruments)
+      std::printf("instruments of %s, %.2g s after the release: %.2f s against the DEM's %.2f s = %.2f %%\n",
+                  opt.instruments_scene.empty() ? "the demo scene" : opt.instruments_scene.c_str(), opt.instruments_run_s,
+                  instruments_s, dem_s, 100 * instruments_fraction);
   }
   return 0;
 }

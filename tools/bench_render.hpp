@@ -1,6 +1,8 @@
 #pragma once
 // `flume bench render`: the synthetic high-speed camera (sensors/camera) rendering a dense
-// flowing layer in the lab's 5 m x 0.2 m flume, seen whole from the side, on one thread.
+// flowing layer in the lab's 5 m x 0.2 m flume, seen whole from the side, on one thread; then
+// the cost of all the instruments of a real run (sampling, emulation, rendering and writing
+// frames) against the DEM's own time in the same run.
 #include <string>
 
 namespace flume {
@@ -12,6 +14,11 @@ struct BenchRenderOptions {
   double exposure_s = 0.001; // the lab's; longer exposures blur more and cost more sub-frames
   std::string png;           // if set, one frame is written there
   bool json = false;
+  // The instruments' share of a run: a scene with instruments ("": the embedded demo scene, with
+  // its photo cells, lasers, load cell and two cameras) run for this long after the release.
+  std::string instruments_scene;
+  double instruments_run_s = 0.5;
+  bool instruments = true;
 };
 
 int bench_render(const BenchRenderOptions& options);

@@ -166,6 +166,13 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 1.0 / 200));
   brender->add_option("--png", bropt.png, "write one frame to this PNG file");
   brender->add_flag("--json", bropt.json, "print one JSON object");
+  brender->add_option("--instruments-scene", bropt.instruments_scene,
+                      "scene whose instruments' cost is measured against its DEM (default: the demo scene)")
+      ->check(CLI::ExistingFile);
+  brender->add_option("--instruments-run", bropt.instruments_run_s, "simulated seconds after the release for that")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  brender->add_flag("!--no-instruments", bropt.instruments, "skip the instruments' cost");
   BenchImportOptions biopt;
   CLI::App* bimp = bench->add_subcommand("import", "Import a synthesised lab export (EX's test.toml plus four photo cells,\n"
                                                    "16 channels at 10 kHz) and write its test file.");

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "sensors/declarations.hpp"
+#include "tools/json.hpp"
 #include "tools/runner.hpp"
 
 namespace flume {
@@ -37,25 +38,7 @@ std::string fixed(double v, int decimals) {
   return s;
 }
 
-std::string json_string(const std::string& s) {
-  std::string out = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') out += '\\', out += c;
-    else if (std::uint8_t(c) < 0x20) {
-      char u[8];
-      std::snprintf(u, sizeof u, "\\u%04x", unsigned(std::uint8_t(c)));
-      out += u;
-    } else out += c;
-  }
-  return out + "\"";
-}
 
-std::string json_number(double v) {
-  if (!std::isfinite(v)) return "null";
-  char s[32];
-  std::snprintf(s, sizeof s, "%.10g", v);
-  return s;
-}
 
 }  // namespace
 

@@ -13,6 +13,7 @@
 #include "data/run_file.hpp"
 #include "sensors/arrival.hpp"
 #include "sim/scene.hpp"
+#include "tools/json.hpp"
 #include "tools/runner.hpp"
 #include "tools/svg_plot.hpp"
 
@@ -30,26 +31,7 @@ std::string read_text_file(const std::string& path) {
   return ss.str();
 }
 
-std::string json_number(double v) {
-  if (!std::isfinite(v)) return "null";
-  std::ostringstream os;
-  os.precision(6);
-  os << v;
-  return os.str();
-}
 
-std::string json_string(const std::string& s) {
-  std::string out = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') out += '\\';
-    if (c == '\n') {
-      out += "\\n";
-      continue;
-    }
-    out += c;
-  }
-  return out + "\"";
-}
 
 // A member run is reused when it finished with exactly this scene.
 bool finished_with(const std::string& run_path, const std::string& scene_text) {
@@ -242,12 +224,14 @@ ReplayResult replay(const TestFile& test, const ReplayOptions& o) {
   double logged_s = 0;
   for (const auto& r : test.instruments)
     if (!r.time_s.empty()) logged_s = std::max(logged_s, r.time_s.back());
+  // Run 10 % past the end of the log, so that a front arriving late is measured, not lost.
+  const double run_s = 1.1 * logged_s;
   fs::create_directories(fs::path(o.out_dir) / "runs");
   ReplayResult result;
   Ensemble ensemble;
   for (int k = 0; k < o.seeds; ++k) {
     const std::uint64_t seed = o.first_seed + std::uint64_t(k);
-    const std::string text = replay_scene_text(test.test.text, test.test.path, params, o.params_path, seed, logged_s);
+    const std::string text = replay_scene_text(test.test.text, test.test.path, params, o.params_path, seed, run_s);
     const std::string run = (fs::path(o.out_dir) / "runs" / ("seed-" + std::to_string(seed) + ".h5")).string();
     if (finished_with(run, text)) {
       spdlog::info("seed {}: reusing {}", seed, run);
