@@ -22,6 +22,12 @@ add_test(NAME validation_ex
          COMMAND sh -c "rm -rf ${CMAKE_CURRENT_BINARY_DIR}/validate-ex && FLUME=$<TARGET_FILE:flume> CHECK=1 ${PROJECT_SOURCE_DIR}/tools/validate_ex 3 ${CMAKE_CURRENT_BINARY_DIR}/validate-ex"
          WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(validation_ex PROPERTIES LABELS validation TIMEOUT 3600)
+# Issue 4's check: EX imported and replayed with its own reference-run.toml, 3 packings, must have
+# an arrival error RMS of at most 5 % (tools/validate_replay; about 15 minutes on 2 cores).
+add_test(NAME validation_replay_ex
+         COMMAND sh -c "rm -rf ${CMAKE_CURRENT_BINARY_DIR}/replay-ex && FLUME=$<TARGET_FILE:flume> ${PROJECT_SOURCE_DIR}/tools/validate_replay EX 3 ${CMAKE_CURRENT_BINARY_DIR}/replay-ex"
+         WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(validation_replay_ex PROPERTIES LABELS validation TIMEOUT 3600)
 flume_test(test_photo_cell test_photo_cell.cpp)
 flume_test(test_instruments test_instruments.cpp)
 flume_test(test_replay test_replay.cpp)
