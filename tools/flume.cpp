@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <iostream>
+#include <stdexcept>
 
 #include "data/h5.hpp"
 #include "data/lab_import.hpp"
@@ -241,6 +242,9 @@ int main(int argc, char** argv) {
   } catch (const h5::H5Error& e) {
     std::cerr << "flume: " << e.what() << "\n";
     return kIoError;
+  } catch (const std::invalid_argument& e) {  // a declaration the instruments refuse (a camera's lens)
+    std::cerr << "flume: invalid declaration: " << e.what() << "\n";
+    return kBadInput;
   } catch (const std::exception& e) {
     std::cerr << "flume: " << e.what() << "\n";
     return kIoError;
