@@ -23,9 +23,10 @@ void write_frame_png(const std::string& dir, const std::string& camera, std::int
   const fs::path path = frame_path(dir, camera, index);
   fs::create_directories(path.parent_path());
   std::vector<std::uint8_t> png;
-  // Level 1: a third of the default's encoding time for a few per cent more bytes; frames are
-  // written at the camera's rate during the run.
-  if (!cv::imencode(".png", image, png, {cv::IMWRITE_PNG_COMPRESSION, 1})) throw h5::H5Error(path.string() + ": cannot encode the frame");
+  // Level 1 with run-length matching: frames are written at the camera's rate during the run, and
+  // this is both faster and, for these frames, smaller than the default (demo: 120 MB against
+  // 144 MB for 301 side frames).
+  if (!cv::imencode(".png", image, png, {cv::IMWRITE_PNG_COMPRESSION, 1, cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_RLE})) throw h5::H5Error(path.string() + ": cannot encode the frame");
   const fs::path tmp = path.string() + ".tmp";
   std::FILE* f = std::fopen(tmp.c_str(), "wb");
   if (!f || std::fwrite(png.data(), 1, png.size(), f) != png.size() || std::fclose(f) != 0)
