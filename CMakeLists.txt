@@ -24,7 +24,8 @@ find_package(PNG REQUIRED)
 find_path(LIBDEFLATE_INCLUDE_DIR libdeflate.h REQUIRED)
 find_library(LIBDEFLATE_LIBRARY deflate REQUIRED)
 
-add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# Aggregates are initialised in part on purpose (the rest keep their defaults).
+add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-missing-field-initializers)
 
 # sim/: scene -> model -> state, step(). Knows no file format beyond the scene TOML.
 add_library(flume_sim

@@ -38,17 +38,27 @@ void mean_sd(const std::vector<double>& v, double& mean, double& sd) {
 
 }  // namespace
 
+std::vector<double> moving_average(const std::vector<double>& t, const std::vector<double>& v, double window_s) {
+  if (t.size() < 2) return v;
+  const double dt = (t.back() - t.front()) / double(t.size() - 1);
+  const std::size_t w = std::max<std::size_t>(1, std::size_t(std::llround(window_s / dt)));
+  std::vector<double> out(v.size());
+  double sum = 0;
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    sum += v[i];
+    if (i >= w) sum -= v[i - w];
+    out[i] = sum / double(std::min(i + 1, w));
+  }
+  return out;
+}
+
 double windowed_peak(const std::vector<double>& t, const std::vector<double>& v, double window_s) {
   if (t.size() < 2) return v.empty() ? 0.0 : v.front();
   const double dt = (t.back() - t.front()) / double(t.size() - 1);
   const std::size_t w = std::max<std::size_t>(1, std::size_t(std::llround(window_s / dt)));
-  double sum = 0, peak = -INFINITY;
-  for (std::size_t i = 0; i < v.size(); ++i) {
-    sum += v[i];
-    if (i >= w) sum -= v[i - w];
-    if (i + 1 >= w) peak = std::max(peak, sum / double(w));
-  }
-  return peak;
+  const std::vector<double> mean = moving_average(t, v, window_s);
+  // Only full windows count: a partial one at the start is not yet an average over the window.
+  return mean.size() >= w ? *std::max_element(mean.begin() + std::ptrdiff_t(w - 1), mean.end()) : -INFINITY;
 }
 
 Comparison compare(const InstrumentSet& declared, const std::vector<InstrumentRecord>& logged, const Ensemble& ensemble) {

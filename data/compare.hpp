@@ -54,7 +54,9 @@ struct Comparison {
 // cell's circuit (for its threshold).
 Comparison compare(const InstrumentSet& declared, const std::vector<InstrumentRecord>& logged, const Ensemble& ensemble);
 
-// The peak of a signal averaged over a window (samples evenly spaced in t).
+// A signal averaged over the trailing window (samples evenly spaced in t; the first samples over
+// what there is), and the peak of that.
+std::vector<double> moving_average(const std::vector<double>& t_s, const std::vector<double>& v, double window_s);
 double windowed_peak(const std::vector<double>& t_s, const std::vector<double>& v, double window_s);
 
 }  // namespace flume

@@ -15,8 +15,7 @@ toml::array numbers(const std::vector<double>& v) {
 
 // The grains: the parameter file's [grains] when given, else three sizes spanning the test's
 // diameter range at equal mass fractions, to the released mass.
-toml::table material(Reader& test, const std::string& test_source, const toml::table* grains,
-                     const std::string& params_source) {
+toml::table material(const LabMaterial& lab, const toml::table* grains, const std::string& params_source) {
   toml::table m;
   if (grains) {
     Reader g(*grains, "grains", params_source);
@@ -33,16 +32,11 @@ toml::table material(Reader& test, const std::string& test_source, const toml::t
     g.finish();
     return m;
   }
-  const toml::table* t = test.opt_table("material");
-  if (!t) test.fail("material", "the table [material] is required");
-  Reader mat(*t, "material", test_source);
-  const double d_min = mat.number("grain_diameter_min_m"), d_max = mat.number("grain_diameter_max_m");
-  require_positive(mat, "grain_diameter_min_m", d_min);
-  if (d_max < d_min) mat.fail("grain_diameter_max_m", "is below grain_diameter_min_m");
+  const double d_min = lab.grain_diameter_min_m, d_max = lab.grain_diameter_max_m;
   m.insert("diameters_m", numbers({d_min, 0.5 * (d_min + d_max), d_max}));
   m.insert("mass_fractions", numbers({1.0 / 3, 1.0 / 3, 1.0 / 3}));
-  m.insert("mass_kg", mat.number("released_mass_kg"));
-  m.insert("density_kg_m3", mat.number("grain_density_kg_m3"));
+  m.insert("mass_kg", lab.released_mass_kg);
+  m.insert("density_kg_m3", lab.grain_density_kg_m3);
   return m;
 }
 
@@ -81,52 +75,32 @@ toml::table contact(const toml::table* c, const std::string& source, const Repla
 
 }  // namespace
 
-std::string replay_scene_text(const std::string& test_toml, const std::string& test_source,
-                              const std::string& params_toml, const std::string& params_source, std::uint64_t seed,
-                              double duration_s, const ReplayDefaults& defaults) {
-  const toml::table test_root = parse_toml(test_toml, test_source);
+std::string replay_scene_text(const LabTest& test, const std::string& params_toml, const std::string& params_source,
+                              std::uint64_t seed, double duration_s, const ReplayDefaults& defaults) {
   const toml::table params = params_toml.empty() ? toml::table{} : parse_toml(params_toml, params_source);
-  Reader test(test_root, "", test_source);
   Reader par(params, "", params_source);
-  auto required = [&](const char* key) -> const toml::table& {
-    const toml::table* t = test.opt_table(key);
-    if (!t) test.fail(key, std::string("the table [") + key + "] is required");
-    return *t;
-  };
+  // The test's geometry, as load_lab_test read and checked it.
   toml::table scene;
-
-  Reader fl(required("flume"), "flume", test_source);
-  Reader ga(required("gate"), "gate", test_source);
-  Reader co(required("container"), "container", test_source);
-  const double gate_h = ga.number("height_m"), lift = ga.number("lift_speed_m_s");
-  double tallest = gate_h;
-  toml::table flume{{"length_m", fl.number("length_m")},
-                    {"width_m", fl.number("width_m")},
-                    {"inclination_deg", fl.number("inclination_deg")},
+  toml::table flume{{"length_m", test.flume.length_m},
+                    {"width_m", test.flume.width_m},
+                    {"inclination_deg", test.flume.inclination_deg},
                     {"sides", "walls"}};
-  toml::table gate{{"height_m", gate_h}, {"lift_speed_m_s", lift}};
-  toml::table container{{"back_wall_x_m", co.number("back_wall_x_m")}};
-
-  if (const toml::array* rows = test.opt_table_array("baffle_row")) {
+  toml::table gate{{"height_m", test.gate.height_m}, {"lift_speed_m_s", test.gate.lift_speed_m_s}};
+  toml::table container{{"back_wall_x_m", test.container.back_wall_x_m}};
+  double tallest = test.gate.height_m;
+  if (!test.baffle_rows.empty()) {
     toml::array out;
-    for (std::size_t i = 0; i < rows->size(); ++i) {
-      Reader r(*rows->get(i)->as_table(), "baffle_row[" + std::to_string(i) + "]", test_source);
+    for (const BaffleRowSpec& row : test.baffle_rows) {
       toml::array ys;
-      auto intervals = r.opt_intervals("baffles_y_m");
-      if (!intervals) r.fail("baffles_y_m", "is required");
-      for (auto [a, b] : *intervals) ys.push_back(toml::array{a, b});
-      out.push_back(toml::table{{"x_m", r.number("x_m")},
-                                {"length_m", r.number("length_m")},
-                                {"height_m", r.number("height_m")},
-                                {"baffles_y_m", ys}});
+      for (auto [a, b] : row.baffles_y_m) ys.push_back(toml::array{a, b});
+      out.push_back(toml::table{
+          {"x_m", row.x_m}, {"length_m", row.length_m}, {"height_m", row.height_m}, {"baffles_y_m", ys}});
     }
     scene.insert("baffle_row", out);
   }
-  if (const toml::table* b = test.opt_table("barrier")) {
-    Reader r(*b, "barrier", test_source);
-    const double h = r.number("height_m");
-    tallest = std::max(tallest, h);
-    scene.insert("barrier", toml::table{{"x_m", r.number("x_m")}, {"height_m", h}});
+  if (test.barrier) {
+    tallest = std::max(tallest, test.barrier->height_m);
+    scene.insert("barrier", toml::table{{"x_m", test.barrier->x_m}, {"height_m", test.barrier->height_m}});
   }
   flume.insert("wall_height_m", 1.5 * tallest);  // side walls are not declared; tall enough not to matter
 
@@ -149,7 +123,7 @@ std::string replay_scene_text(const std::string& test_toml, const std::string& t
     r.finish();
   }
   par.accept("reference");  // who made it and how: free text
-  toml::table mat = material(test, test_source, par.opt_table("grains"), params_source);
+  toml::table mat = material(test.material, par.opt_table("grains"), params_source);
   par.accept("grains");
   toml::table con = contact(par.opt_table("contact"), params_source, defaults);
   par.accept("contact"), par.accept("procedure"), par.accept("time");
@@ -167,7 +141,7 @@ std::string replay_scene_text(const std::string& test_toml, const std::string& t
                                   {"snapshot_hz", defaults.snapshot_hz},
                                   {"energy_hz", 50.0}});
   std::ostringstream os;
-  os << "# The replay of " << test_source << " with " << (params_source.empty() ? "the default parameters" : params_source)
+  os << "# The replay of " << test.path << " with " << (params_source.empty() ? "the default parameters" : params_source)
      << " (flume replay; data/REPLAY.md)\n"
      << scene << "\n";
   return os.str();

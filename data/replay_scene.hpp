@@ -1,9 +1,12 @@
 #pragma once
 // The scene of a lab test's virtual replay: the flume, container, gate, baffles, barrier and
-// material from its test.toml, the contact law (and, when given, the grains, time step and
+// material from its test.toml (as load_lab_test read it), the contact law (and, when given, the grains, time step and
 // procedure) from a parameter file, and documented defaults for the rest (data/REPLAY.md).
 // The parameter file may be a lab example's reference-run.toml as it is.
+#include <cstdint>
 #include <string>
+
+#include "data/lab_test.hpp"
 
 namespace flume {
 
@@ -21,8 +24,7 @@ struct ReplayDefaults {
 // Returns the scene as TOML text (parse_scene validates it). It runs for `duration_s`, or as long
 // as the parameter file's [procedure] says the reference ran, whichever is longer. Throws
 // SceneError naming the file and the key.
-std::string replay_scene_text(const std::string& test_toml, const std::string& test_source,
-                              const std::string& params_toml, const std::string& params_source, std::uint64_t seed,
-                              double duration_s, const ReplayDefaults& defaults = {});
+std::string replay_scene_text(const LabTest& test, const std::string& params_toml, const std::string& params_source,
+                              std::uint64_t seed, double duration_s, const ReplayDefaults& defaults = {});
 
 }  // namespace flume

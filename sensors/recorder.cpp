@@ -102,8 +102,8 @@ const std::vector<double>& SampledChannels::channel(const std::string& name) con
   return values[std::size_t(it - names.begin())];
 }
 
-InstrumentSampler::InstrumentSampler(const InstrumentSet& set, const Model& model) : set_(set) {
-  barrier_ = model.barrier_wall();
+InstrumentSampler::InstrumentSampler(const InstrumentSet& set, const Model& model)
+    : set_(set), barrier_(model.barrier_wall()), r_max_m_(model.r_max_m) {
   for (const LoadDecl& l : set.loads)
     if (barrier_ < 0) throw SceneError(model.source, "sensor " + l.id, "a load cell needs a barrier ([barrier])");
 }
@@ -119,8 +119,7 @@ SampledChannels InstrumentSampler::make_channels() const {
 }
 
 std::vector<double> InstrumentSampler::sample(const State& s) const {
-  double r_max = 0;
-  for (double r : s.r_m) r_max = std::max(r_max, r);
+  const double r_max = r_max_m_;
   std::vector<double> out;
   for (const auto& p : set_.photo) {
     const auto near = near_column(s, p.x_m, p.y_m, photo_reach(p, r_max));

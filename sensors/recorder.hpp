@@ -40,6 +40,7 @@ class InstrumentSampler {
   std::vector<double> sample(const State& state) const;
   const InstrumentSet& set_;
   int barrier_ = -1;
+  double r_max_m_ = 0;  // the largest grain: how far from a column a grain can still reach into it
 };
 
 // The logged signals: one record per photo cell (V), laser (mm from the head) and load cell (N),

@@ -37,7 +37,7 @@ fs::path temp_dir(const std::string& name) {
 
 TEST_CASE("the replay scene of EX with its reference-run.toml is the scene LIGGGHTS ran", "[replay][scene]") {
   const std::string test = slurp(kShared + "/EX/test.toml"), params = slurp(kShared + "/EX/reference-run.toml");
-  const Scene s = parse_scene(replay_scene_text(test, "EX/test.toml", params, "EX/reference-run.toml", 4, 1.0), "ex");
+  const Scene s = parse_scene(replay_scene_text(parse_lab_test(test, "EX/test.toml"), params, "EX/reference-run.toml", 4, 1.0), "ex");
   const Scene ex = load_scene(std::string(FLUME_SOURCE_DIR) + "/data/scenes/ex.toml");  // written by hand from it
   CHECK(s.material.counts == ex.material.counts);
   CHECK(s.material.diameters_m == ex.material.diameters_m);
@@ -52,13 +52,13 @@ TEST_CASE("the replay scene of EX with its reference-run.toml is the scene LIGGG
   CHECK(s.run.seed == 4);
   CHECK(s.flume.inclination_deg == ex.flume.inclination_deg);
   // Without parameters: the test's own material (three sizes over its range, to its mass).
-  const Scene d = parse_scene(replay_scene_text(test, "EX/test.toml", "", "", 1, 2.0), "ex-defaults");
+  const Scene d = parse_scene(replay_scene_text(parse_lab_test(test, "EX/test.toml"), "", "", 1, 2.0), "ex-defaults");
   REQUIRE(d.material.diameters_m.size() == 3);
   CHECK(d.material.diameters_m[1] == Approx(0.010));
   CHECK(d.contact.restitution == 0.5);
   CHECK(d.run.duration_s == 2.0);
   // EXB's baffle rows and barrier come across.
-  const Scene b = parse_scene(replay_scene_text(slurp(kShared + "/EXB/test.toml"), "EXB/test.toml",
+  const Scene b = parse_scene(replay_scene_text(parse_lab_test(slurp(kShared + "/EXB/test.toml"), "EXB/test.toml"),
                                                 slurp(kShared + "/EXB/reference-run.toml"), "EXB/reference-run.toml", 1, 1.5),
                               "exb");
   REQUIRE(b.baffle_rows.size() == 2);
@@ -69,17 +69,17 @@ TEST_CASE("the replay scene of EX with its reference-run.toml is the scene LIGGG
 
 TEST_CASE("parameter files with a law this engine lacks are refused", "[replay][scene]") {
   const std::string test = slurp(kFixture + "/test.toml");
-  CHECK_THROWS_WITH(replay_scene_text(test, "t", "[contact]\nkn_n_per_m = 1e5\nrolling_friction = 0.1\n", "p.toml", 1, 1),
+  CHECK_THROWS_WITH(replay_scene_text(parse_lab_test(test, "t"), "[contact]\nkn_n_per_m = 1e5\nrolling_friction = 0.1\n", "p.toml", 1, 1),
                     Catch::Contains("'contact.rolling_friction'") && Catch::Contains("no rolling friction"));
-  CHECK_THROWS_WITH(replay_scene_text(test, "t", "[contact]\nkn_n_per_m = 1e5\nfriction = 0.1\n", "p.toml", 1, 1),
+  CHECK_THROWS_WITH(replay_scene_text(parse_lab_test(test, "t"), "[contact]\nkn_n_per_m = 1e5\nfriction = 0.1\n", "p.toml", 1, 1),
                     Catch::Contains("'contact.friction'") && Catch::Contains("unknown key"));
-  CHECK_THROWS_WITH(replay_scene_text(test, "t", "[contact]\nkn_n_per_m = 1e5\ngamma_n_wall_per_s = 10\n", "p.toml", 1, 1),
+  CHECK_THROWS_WITH(replay_scene_text(parse_lab_test(test, "t"), "[contact]\nkn_n_per_m = 1e5\ngamma_n_wall_per_s = 10\n", "p.toml", 1, 1),
                     Catch::Contains("give both gammas"));
 }
 
 TEST_CASE("a test emulated with a seed and parameters, replayed with the same, agrees to zero", "[replay][twin]") {
   // Make the "logged" test: the fixture's set-up run once with seed 7.
-  const std::string test_toml = slurp(kFixture + "/test.toml"), params = kFixture + "/params.toml";
+  const std::string params = kFixture + "/params.toml";
   TestFile test;
   test.origin = "measured";
   test.test = load_lab_test(kFixture + "/test.toml");
@@ -88,7 +88,7 @@ TEST_CASE("a test emulated with a seed and parameters, replayed with the same, a
   ro.output = (made / "logged.h5").string();
   ro.progress = false;
   ro.instruments = test.test.instruments;
-  const std::string text = replay_scene_text(test_toml, test.test.path, slurp(params), params, 7, 1.0);
+  const std::string text = replay_scene_text(test.test, slurp(params), params, 7, 1.0);
   REQUIRE(run_scene(parse_scene(text, "made"), ro) == kOk);
   {
     h5::File f = h5::File::open(ro.output, false);

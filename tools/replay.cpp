@@ -71,21 +71,6 @@ PlotBand band_of(const Ensemble& ensemble, const std::string& id, bool depth, co
   return b;
 }
 
-// The load averaged over the peak window, as the comparison reads it.
-std::vector<double> smoothed(const std::vector<double>& t, const std::vector<double>& v) {
-  if (t.size() < 2) return v;
-  const double dt = (t.back() - t.front()) / double(t.size() - 1);
-  const std::size_t w = std::max<std::size_t>(1, std::size_t(std::llround(kPeakWindow_s / dt)));
-  std::vector<double> out(v.size());
-  double sum = 0;
-  for (std::size_t i = 0; i < v.size(); ++i) {
-    sum += v[i];
-    if (i >= w) sum -= v[i - w];
-    out[i] = sum / double(std::min(i + 1, w));
-  }
-  return out;
-}
-
 std::string report_html(const TestFile& test, const Ensemble& ensemble, const Comparison& c, const ReplayOptions& o,
                         double runtime_s) {
   const InstrumentSet& decl = test.test.instruments;
@@ -177,9 +162,9 @@ std::string report_html(const TestFile& test, const Ensemble& ensemble, const Co
     int k = 0;
     for (const auto& member : ensemble)
       if (const InstrumentRecord* r = find(member, p.id))
-        plot.lines.push_back({"seed " + std::to_string(o.first_seed + k), r->time_s, smoothed(r->time_s, r->values),
+        plot.lines.push_back({"seed " + std::to_string(o.first_seed + k), r->time_s, moving_average(r->time_s, r->values, kPeakWindow_s),
                               kPalette[1 + (k++ % 7)], 0.8});
-    plot.lines.push_back({"logged", lr->time_s, smoothed(lr->time_s, lr->values), "#000000", 1.2});
+    plot.lines.push_back({"logged", lr->time_s, moving_average(lr->time_s, lr->values, kPeakWindow_s), "#000000", 1.2});
     h << svg(plot);
   }
   h << "</body></html>\n";
@@ -231,7 +216,7 @@ ReplayResult replay(const TestFile& test, const ReplayOptions& o) {
   Ensemble ensemble;
   for (int k = 0; k < o.seeds; ++k) {
     const std::uint64_t seed = o.first_seed + std::uint64_t(k);
-    const std::string text = replay_scene_text(test.test.text, test.test.path, params, o.params_path, seed, run_s);
+    const std::string text = replay_scene_text(test.test, params, o.params_path, seed, run_s);
     const std::string run = (fs::path(o.out_dir) / "runs" / ("seed-" + std::to_string(seed) + ".h5")).string();
     if (finished_with(run, text)) {
       spdlog::info("seed {}: reusing {}", seed, run);
