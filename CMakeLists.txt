@@ -47,10 +47,12 @@ add_library(flume_data data/h5.cpp data/run_file.cpp data/checkpoint.cpp data/la
 target_include_directories(flume_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS} ${LIBDEFLATE_INCLUDE_DIR})
 target_link_libraries(flume_data PUBLIC flume_sim flume_sensors ${HDF5_C_LIBRARIES} PNG::PNG ${LIBDEFLATE_LIBRARY})
 
-# tools/: the `flume` command and the run driver. The demo scene is compiled in as the default.
+# tools/: the `flume` command and the run driver. The demo scene is compiled in as the default,
+# and the EX scene as the lab-size run of `flume bench render`.
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/data/scenes/demo.toml DEMO_SCENE)
+file(READ ${CMAKE_CURRENT_SOURCE_DIR}/data/scenes/ex.toml EX_SCENE)
 configure_file(tools/default_scene.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/default_scene.cpp @ONLY)
-set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS data/scenes/demo.toml)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS data/scenes/demo.toml data/scenes/ex.toml)
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/tools/liggghts/bench_bed.in.template LIGGGHTS_TEMPLATE)
 configure_file(tools/liggghts_template.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/liggghts_template.cpp @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS tools/liggghts/bench_bed.in.template)

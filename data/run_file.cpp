@@ -94,6 +94,7 @@ void RunWriter::finish(const RunSeries& series, const InstrumentSet& instruments
   root.attr("message", info.message);
   root.attr("wall_s", info.wall_s);
   root.attr("dem_wall_s", info.dem_wall_s);
+  root.attr("dem_released_wall_s", info.dem_released_wall_s);
   root.attr("instruments_wall_s", info.instruments_wall_s);
   root.attr("threads", std::int64_t(info.threads));
   file_.close();

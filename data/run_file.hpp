@@ -22,7 +22,7 @@ struct RunSeries {
   std::vector<double> energy_t_s, translational_j, rotational_j, potential_j, elastic_j, grains;
   // What the instruments see, on the logger clock from the release (sensors/recorder.hpp).
   SampledChannels truth;
-  // What the cameras saw (their frames go to RUN.frames/ as they are made).
+  // What the cameras saw (their frames go to RUN.h5.frames/ as they are made).
   std::vector<CameraSeries> cameras;
 };
 
@@ -31,8 +31,9 @@ struct RunInfo {
   std::string message;  // why, when diverged
   double wall_s = 0;
   int threads = 1;
-  double dem_wall_s = 0;          // in step() (this session, when resumed)
-  double instruments_wall_s = 0;  // sampling the instruments and rendering the cameras
+  double dem_wall_s = 0;           // in step() (this session, when resumed)
+  double dem_released_wall_s = 0;  // of which from the release on, while the instruments work
+  double instruments_wall_s = 0;   // sampling the instruments, rendering and writing the cameras' frames
 };
 
 class RunWriter {

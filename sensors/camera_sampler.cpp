@@ -1,9 +1,12 @@
 #include "sensors/camera_sampler.hpp"
 
+#include <exception>
+
 namespace flume {
 
 CameraSampler::CameraSampler(const std::vector<CameraDecl>& cameras, const Model& model) {
   for (const CameraDecl& c : cameras) renderers_.emplace_back(c, model);
+  frames_.resize(renderers_.size());
 }
 
 std::vector<CameraSeries> CameraSampler::make_series() const {
@@ -22,16 +25,33 @@ std::vector<CameraSeries> CameraSampler::make_series() const {
 void CameraSampler::observe(const State& state, double dt_s, std::uint64_t seed, std::vector<CameraSeries>& series,
                             const FrameSink& sink) {
   if (state.t_s < 0) return;
+  std::vector<std::size_t> due;
   for (std::size_t c = 0; c < renderers_.size(); ++c) {
+    const auto k = std::int64_t(series[c].t_s.size());
+    if (state.t_s >= double(k) / renderers_[c].decl().fps - 0.5 * dt_s) due.push_back(c);
+  }
+  if (due.empty()) return;
+  // Cameras whose frames fall on the same step (cameras at one rate, as the lab's) render and
+  // write side by side, one per thread: they share nothing but the state they read.
+  std::vector<std::exception_ptr> failed(due.size());
+#pragma omp parallel for schedule(dynamic) if (due.size() > 1)
+  for (std::size_t i = 0; i < due.size(); ++i) {
+    const std::size_t c = due[i];
+    try {
+      const auto k = std::int64_t(series[c].t_s.size());
+      renderers_[c].render(state, k, seed, frames_[c]);
+      sink(series[c].id, k, frames_[c].image);
+    } catch (...) {
+      failed[i] = std::current_exception();
+    }
+  }
+  for (const std::exception_ptr& e : failed)
+    if (e) std::rethrow_exception(e);
+  for (const std::size_t c : due) {
     CameraSeries& s = series[c];
-    const auto k = std::int64_t(s.t_s.size());
-    const double tick_s = double(k) / renderers_[c].decl().fps;
-    if (state.t_s < tick_s - 0.5 * dt_s) continue;
-    renderers_[c].render(state, k, seed, frame_);
-    sink(s.id, k, frame_.image);
-    s.t_s.push_back(tick_s);
-    const cv::Mat& v = frame_.truth_velocity_px_s;
-    const cv::Mat& f = frame_.truth_coverage;
+    s.t_s.push_back(double(s.t_s.size()) / renderers_[c].decl().fps);
+    const cv::Mat& v = frames_[c].truth_velocity_px_s;
+    const cv::Mat& f = frames_[c].truth_coverage;
     for (int i = 0; i < v.rows; ++i)
       for (int j = 0; j < v.cols; ++j) {
         const cv::Vec2f u = v.at<cv::Vec2f>(i, j);

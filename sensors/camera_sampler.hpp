@@ -1,7 +1,8 @@
 #pragma once
 // The cameras in a run: each renders a frame at k / fps from the release (at the step nearest
 // that time; the exposure's motion blur comes from the grains' velocities, sensors/camera.hpp),
-// hands the image to a sink (the run driver writes it to disk) and keeps the frame's ground truth,
+// hands the image to a sink (the run driver writes it to disk; it is called from several threads
+// at once, a camera each) and keeps the frame's ground truth,
 // the image-plane surface velocity on a coarse grid. The kept truth is all the state a camera
 // has, so it is what a checkpoint saves.
 #include <functional>
@@ -34,7 +35,7 @@ class CameraSampler {
 
  private:
   std::vector<CameraRenderer> renderers_;
-  CameraFrame frame_;  // reused buffers
+  std::vector<CameraFrame> frames_;  // one per camera, reused
 };
 
 // A camera's group in the run file: time_s and values (the frame index) on its frame clock; truth

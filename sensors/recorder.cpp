@@ -14,11 +14,16 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr int kWindowRows = 64;  // rows across the window for its covered fraction
 
-// Grains near a column over (x, y): centre within `reach` along and across.
+// Whether a grain centre at (x, y) is near a column over (cx, cy): within `reach` along and across.
+bool in_column(double x, double y, double cx, double cy, double reach) {
+  return std::abs(x - cx) <= reach && std::abs(y - cy) <= reach;
+}
+
+// The grains near a column, searching them all.
 std::vector<std::size_t> near_column(const State& s, double x, double y, double reach) {
   std::vector<std::size_t> out;
   for (std::size_t p = 0; p < s.size(); ++p)
-    if (std::abs(s.x_m[p].x() - x) <= reach && std::abs(s.x_m[p].y() - y) <= reach) out.push_back(p);
+    if (in_column(s.x_m[p].x(), s.x_m[p].y(), x, y, reach)) out.push_back(p);
   return out;
 }
 
@@ -106,6 +111,35 @@ InstrumentSampler::InstrumentSampler(const InstrumentSet& set, const Model& mode
     : set_(set), barrier_(model.barrier_wall()), r_max_m_(model.r_max_m) {
   for (const LoadDecl& l : set.loads)
     if (barrier_ < 0) throw SceneError(model.source, "sensor " + l.id, "a load cell needs a barrier ([barrier])");
+  for (const PhotoDecl& p : set.photo) {
+    const double reach = photo_reach(p, r_max_m_);
+    columns_.push_back({p.x_m, p.y_m, reach, p.x_m - reach, columns_.size()});
+  }
+  for (const LaserDecl& l : set.lasers) {
+    const double reach = laser_reach(l, r_max_m_);
+    columns_.push_back({l.x_m, l.y_m, reach, l.x_m - reach, columns_.size()});
+  }
+  std::sort(columns_.begin(), columns_.end(), [](const Column& a, const Column& b) { return a.x_lo_m < b.x_lo_m; });
+  for (const Column& c : columns_) widest_reach_m_ = std::max(widest_reach_m_, c.reach_m);
+  near_.resize(columns_.size());
+}
+
+void InstrumentSampler::gather_near(const State& s) const {
+  for (auto& v : near_) v.clear();
+  if (columns_.empty()) return;
+  // A grain can only be near the columns whose lower x lies in [x - 2 reach, x]; the test itself
+  // is in_column, so the grains found are near_column's (the slack only widens the search).
+  constexpr double kSlack_m = 1e-9;
+  for (std::size_t p = 0; p < s.size(); ++p) {
+    const double x = s.x_m[p].x(), y = s.x_m[p].y();
+    auto k = std::upper_bound(columns_.begin(), columns_.end(), x + kSlack_m,
+                              [](double v, const Column& c) { return v < c.x_lo_m; });
+    while (k != columns_.begin()) {
+      const Column& c = *--k;
+      if (c.x_lo_m < x - 2 * widest_reach_m_ - kSlack_m) break;
+      if (in_column(x, y, c.x_m, c.y_m, c.reach_m)) near_[c.sensor].push_back(p);
+    }
+  }
 }
 
 SampledChannels InstrumentSampler::make_channels() const {
@@ -119,15 +153,16 @@ SampledChannels InstrumentSampler::make_channels() const {
 }
 
 std::vector<double> InstrumentSampler::sample(const State& s) const {
-  const double r_max = r_max_m_;
+  gather_near(s);
   std::vector<double> out;
+  std::size_t column = 0;
   for (const auto& p : set_.photo) {
-    const auto near = near_column(s, p.x_m, p.y_m, photo_reach(p, r_max));
+    const std::vector<std::size_t>& near = near_[column++];
     out.push_back(shade_of(p, s, near));
     out.push_back(count_of(p, s, near));
   }
   for (const auto& l : set_.lasers) {
-    const auto [surface, centre] = laser_view(l, s, near_column(s, l.x_m, l.y_m, laser_reach(l, r_max)));
+    const auto [surface, centre] = laser_view(l, s, near_[column++]);
     out.push_back(surface);
     out.push_back(centre);
   }

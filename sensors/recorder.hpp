@@ -38,9 +38,19 @@ class InstrumentSampler {
 
  private:
   std::vector<double> sample(const State& state) const;
+  // Each photo cell's and laser's column over (x, y), sorted along the channel by its lower x, so
+  // that one pass over the grains finds those near every column (near_[c], in index order).
+  struct Column {
+    double x_m, y_m, reach_m, x_lo_m;
+    std::size_t sensor;  // photo cells first, then lasers, in declaration order
+  };
+  void gather_near(const State& state) const;
   const InstrumentSet& set_;
   int barrier_ = -1;
   double r_max_m_ = 0;  // the largest grain: how far from a column a grain can still reach into it
+  std::vector<Column> columns_;
+  double widest_reach_m_ = 0;
+  mutable std::vector<std::vector<std::size_t>> near_;  // reused buffers (a sampler serves one run)
 };
 
 // The logged signals: one record per photo cell (V), laser (mm from the head) and load cell (N),

@@ -205,6 +205,46 @@ TEST_CASE("a photo cell's covered fraction of its window", "[sensors][photo]") {
   CHECK(window_shade(cell, state_of(m, {Vec3(0.3 - big, 0.1, 0.01)}, {big})) == Approx(0.5).margin(0.01));
 }
 
+TEST_CASE("the sampler finds each cell's grains as a search of all grains would", "[sensors][photo]") {
+  // The sampler bins the grains to the cells in one pass (sensors/recorder.cpp); here cells
+  // crowd together, their reaches overlapping, some at the very same x, and 4,000 random grains
+  // of two sizes lie over them. Each cell's covered fraction must equal window_shade's, which
+  // searches every grain, and its count the grains within its reach.
+  InstrumentSet set = parse_instruments(kDecl, "scene.toml", true);
+  set.lasers.clear();
+  const PhotoDecl proto = set.photo[0];
+  set.photo.clear();
+  const double xs[] = {0.30, 0.305, 0.31, 0.33, 0.33, 0.36, 0.2, 0.45};
+  const double ys[] = {0.10, 0.102, 0.09, 0.10, 0.14, 0.05, 0.1, 0.1};
+  for (int k = 0; k < 8; ++k) {
+    PhotoDecl c = proto;
+    c.id = c.column = "P" + std::to_string(k);
+    c.x_m = xs[k], c.y_m = ys[k];
+    set.photo.push_back(c);
+  }
+  Model m = bare_model(1e5, 0.5, 0.5, 0.002, 0.006, 20);
+  std::vector<Vec3> x;
+  std::vector<double> radii;
+  std::uint64_t h = 12345;
+  auto uniform = [&h] { return double((h = h * 6364136223846793005ull + 1442695040888963407ull) >> 11) * 0x1p-53; };
+  for (int p = 0; p < 4000; ++p) {
+    const double r = uniform() < 0.5 ? 0.002 : 0.006;
+    x.emplace_back(0.15 + 0.35 * uniform(), 0.2 * uniform(), 0.02), radii.push_back(r);
+  }
+  State s = state_of(m, x, radii);
+  const SampledChannels truth = record(set, m, s, 0.0, 1e-4, [](State&) {});
+  REQUIRE(truth.t_s.size() == 1);
+  for (const PhotoDecl& c : set.photo) {
+    const double reach = 0.5 * c.aperture_m + m.r_max_m;
+    double count = 0;
+    for (const Vec3& p : s.x_m) count += std::abs(p.x() - c.x_m) <= reach && std::abs(p.y() - c.y_m) <= reach;
+    INFO(c.id);
+    CHECK(count > 0);
+    CHECK(truth.channel(c.id + "/count")[0] == count);
+    CHECK(truth.channel(c.id + "/shade")[0] == window_shade(c, s));
+  }
+}
+
 TEST_CASE("a laser over a settled bed reads the true surface within 0.2 mm", "[sensors][laser]") {
   // A bed of 5 mm grains settled in a 50 x 50 mm periodic box (kn = 1e4 N/m: the surface of a
   // settled bed does not depend on it beyond the overlaps, ~0.05 mm at this weight).

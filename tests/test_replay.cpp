@@ -8,6 +8,7 @@
 #include "data/compare.hpp"
 #include "data/instrument_io.hpp"
 #include "data/replay_scene.hpp"
+#include "sensors/declarations.hpp"
 #include "sim/model.hpp"
 #include "tools/replay.hpp"
 #include "tools/runner.hpp"
@@ -51,6 +52,30 @@ TEST_CASE("the replay scene of EX with its reference-run.toml is the scene LIGGG
   CHECK(s.run.duration_s == Approx(ex.run.duration_s));  // from [procedure]: longer than the 1.0 s offered
   CHECK(s.run.seed == 4);
   CHECK(s.flume.inclination_deg == ex.flume.inclination_deg);
+  // ex.toml declares EX's instruments itself: the same logger, cells and lasers as test.toml.
+  const InstrumentSet mine = parse_instruments(ex.text, ex.source, true);
+  const InstrumentSet lab = parse_lab_test(test, "EX/test.toml").instruments;
+  CHECK(mine.logger.rate_hz == lab.logger.rate_hz);
+  CHECK(mine.logger.release_time_s == lab.logger.release_time_s);
+  REQUIRE(mine.photo.size() == lab.photo.size());
+  for (std::size_t k = 0; k < lab.photo.size(); ++k) {
+    const PhotoDecl &a = mine.photo[k], &b = lab.photo[k];
+    CHECK((a.id == b.id && a.column == b.column && a.x_m == b.x_m && a.y_m == b.y_m));
+    CHECK((a.aperture_m == b.aperture_m && a.shading_half_width_m == b.shading_half_width_m));
+    const PhotoCircuit &p = a.circuit, &q = b.circuit;
+    CHECK((p.tau_to_light_s == q.tau_to_light_s && p.tau_to_dark_s == q.tau_to_dark_s && p.noise_v == q.noise_v));
+    CHECK((p.supply_v == q.supply_v && p.fixed_resistor_ohm == q.fixed_resistor_ohm && p.cell_gamma == q.cell_gamma));
+    CHECK((p.illuminance_open_lux == q.illuminance_open_lux && p.illuminance_covered_lux == q.illuminance_covered_lux));
+    CHECK((p.cell_ohm_at_10_lux == q.cell_ohm_at_10_lux && p.adc_bits == q.adc_bits && p.adc_range_v == q.adc_range_v));
+  }
+  REQUIRE(mine.lasers.size() == lab.lasers.size());
+  for (std::size_t k = 0; k < lab.lasers.size(); ++k) {
+    const LaserDecl &a = mine.lasers[k], &b = lab.lasers[k];
+    CHECK((a.id == b.id && a.column == b.column && a.x_m == b.x_m && a.y_m == b.y_m));
+    CHECK((a.mount_distance_mm == b.mount_distance_mm && a.resolution_mm == b.resolution_mm));
+    CHECK((a.update_hz == b.update_hz && a.footprint_half_width_m == b.footprint_half_width_m && a.noise_mm == b.noise_mm));
+  }
+  CHECK(mine.cameras.size() == 2);  // the demo's, which the export lacks
   // Without parameters: the test's own material (three sizes over its range, to its mass).
   const Scene d = parse_scene(replay_scene_text(parse_lab_test(test, "EX/test.toml"), "", "", 1, 2.0), "ex-defaults");
   REQUIRE(d.material.diameters_m.size() == 3);

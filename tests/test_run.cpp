@@ -13,6 +13,7 @@
 #include "data/instrument_io.hpp"
 #include "sim/fill.hpp"
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
 
 #include "tools/render.hpp"
 #include "tools/runner.hpp"
@@ -124,8 +125,10 @@ std::string temp_path(const std::string& name) {
   return (dir / name).string();
 }
 
-int run_text(const std::string& text, const std::string& out, int threads, std::int64_t stop = -1, bool resume = false) {
+int run_text(const std::string& text, const std::string& out, int threads, std::int64_t stop = -1, bool resume = false,
+             FrameFormat frames = FrameFormat::jpeg) {
   RunOptions o;
+  o.frames = frames;
   o.output = out;
   o.threads = threads;
   o.progress = false;
@@ -204,7 +207,7 @@ tvec_m = [-0.25, 0.05, 0.6]
 )";
   const std::string out = temp_path("cam.h5");
   fs::remove_all(out + ".frames");
-  REQUIRE(run_text(text, out, 2) == kOk);
+  REQUIRE(run_text(text, out, 2, -1, false, FrameFormat::png) == kOk);
   const fs::path frames = out + ".frames";
   CHECK(fs::exists(frames / "side.avi"));
   CHECK(fs::exists(frames / "side" / "000040.png"));  // 0.4 s at 100 fps: frames 0..40
@@ -220,7 +223,7 @@ tvec_m = [-0.25, 0.05, 0.6]
 
   const fs::path again = fs::temp_directory_path() / "flume-test-run" / "rendered";
   fs::remove_all(again);
-  const int n = render_run(out, "side", again.string());
+  const int n = render_run(out, "side", again.string(), FrameFormat::png);
   CHECK(n == 26);  // one per snapshot: settling (6) and after the release (20)
   // The snapshot at t = 0.2 s (the 16th) is the run's own frame 20, pixel for pixel.
   const cv::Mat a = cv::imread((frames / "side" / "000020.png").string()), b = cv::imread((again / "side" / "000015.png").string());
@@ -228,6 +231,53 @@ tvec_m = [-0.25, 0.05, 0.6]
   REQUIRE(a.size() == b.size());
   CHECK(cv::norm(a, b, cv::NORM_INF) == 0);
   CHECK_THROWS_WITH(render_run(out, "top", again.string()), Catch::Contains("no camera \"top\""));
+
+  // The default: JPEG frames, and the MJPG video made of them without re-encoding. A fresh run
+  // first removes what an earlier run left under its name.
+  const std::string jout = temp_path("cam-jpeg.h5");
+  const fs::path jframes = jout + ".frames";
+  fs::create_directories(jframes / "side");
+  for (const char* stale : {"000041.jpg", "000099.png"}) std::ofstream(jframes / "side" / stale) << "stale";
+  REQUIRE(run_text(text, jout, 2) == kOk);
+  CHECK(!fs::exists(jframes / "side" / "000041.jpg"));
+  CHECK(!fs::exists(jframes / "side" / "000099.png"));
+  std::vector<cv::Mat> jpegs;
+  double worst_psnr_db = 1e9;
+  for (int k = 0; k <= 40; ++k) {
+    char name[16];
+    std::snprintf(name, sizeof name, "%06d", k);
+    jpegs.push_back(cv::imread((jframes / "side" / (std::string(name) + ".jpg")).string()));
+    const cv::Mat lossless = cv::imread((frames / "side" / (std::string(name) + ".png")).string());
+    REQUIRE(!jpegs.back().empty());
+    REQUIRE(jpegs.back().size() == lossless.size());
+    worst_psnr_db = std::min(worst_psnr_db, cv::PSNR(jpegs.back(), lossless));
+  }
+  CHECK(worst_psnr_db > 38.0);  // quality 95; the same frames as the lossless run's
+  // OpenCV's own MJPG reader decodes the AVI's chunks as imread decodes the JPEG files: bit for
+  // bit. FFmpeg, when OpenCV has it, must read the same 41 frames at 100 fps (its JPEG decoder
+  // rounds differently, hence PSNR rather than equality).
+  cv::VideoCapture own((jframes / "side.avi").string(), cv::CAP_OPENCV_MJPEG);
+  REQUIRE(own.isOpened());
+  CHECK(own.get(cv::CAP_PROP_FPS) == Approx(100.0));
+  CHECK(own.get(cv::CAP_PROP_FRAME_WIDTH) == 160);
+  CHECK(own.get(cv::CAP_PROP_FRAME_HEIGHT) == 120);
+  cv::Mat image;
+  std::size_t read = 0;
+  while (own.read(image)) {
+    REQUIRE(read < jpegs.size());
+    CHECK(cv::norm(image, jpegs[read], cv::NORM_INF) == 0);
+    ++read;
+  }
+  CHECK(read == jpegs.size());
+  cv::VideoCapture ffmpeg((jframes / "side.avi").string(), cv::CAP_FFMPEG);
+  if (ffmpeg.isOpened()) {
+    CHECK(ffmpeg.get(cv::CAP_PROP_FPS) == Approx(100.0));
+    for (read = 0; ffmpeg.read(image); ++read) {
+      REQUIRE(read < jpegs.size());
+      CHECK(cv::PSNR(image, jpegs[read]) > 40.0);
+    }
+    CHECK(read == jpegs.size());
+  }
 }
 
 TEST_CASE("the run file holds the scene, snapshots and series", "[run][output]") {

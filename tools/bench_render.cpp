@@ -152,21 +152,24 @@ int bench_render(const BenchRenderOptions& opt) {
   }
   const double fps = median(runs);
 
-  // The instruments in a run: their wall time against the DEM's, as the run file records them.
+  // The instruments in a run: their wall time against the DEM's from the release on (when they
+  // work), as the run file records them.
   double instruments_fraction = NAN, dem_s = NAN, instruments_s = NAN;
   if (opt.instruments) {
-    Scene scene = opt.instruments_scene.empty() ? parse_scene(default_scene_text(), "<default scene>")
-                                                : load_scene(opt.instruments_scene);
+    Scene scene = opt.instruments_scene.empty()     ? parse_scene(ex_scene_text(), "<EX scene>")
+                  : opt.instruments_scene == "demo" ? parse_scene(default_scene_text(), "<default scene>")
+                                                    : load_scene(opt.instruments_scene);
     scene.run.duration_s = opt.instruments_run_s;
     const auto dir = std::filesystem::temp_directory_path() / ("flume-bench-render-" + std::to_string(::getpid()));
     std::filesystem::create_directories(dir);
     RunOptions ro;
     ro.output = (dir / "run.h5").string();
     ro.progress = false;
+    ro.frames = parse_frame_format(opt.instruments_frames, "--instruments-frames");
     if (run_scene(scene, ro) != kOk) throw std::runtime_error("bench render: the instruments run failed");
     {
       h5::File f = h5::File::open(ro.output, false);
-      dem_s = f.root().attr_double("dem_wall_s");
+      dem_s = f.root().attr_double("dem_released_wall_s");
       instruments_s = f.root().attr_double("instruments_wall_s");
     }
     instruments_fraction = instruments_s / dem_s;
@@ -178,7 +181,7 @@ int bench_render(const BenchRenderOptions& opt) {
                 fps, state.size(), d.width_px, d.height_px, opt.frames, opt.repeats);
     for (std::size_t r = 0; r < runs.size(); ++r) std::printf("%s%.6g", r ? ", " : "", runs[r]);
     std::printf("], \"threads\": 1, \"exposure_s\": %.6g, \"max_blur_px\": %.4g, \"grain_pixel_fraction\": %.4g, "
-                "\"instruments_fraction_of_dem\": %s, \"instruments_s\": %s, \"dem_s\": %s}\n",
+                "\"instruments_fraction_of_dem\": %s, \"instruments_s\": %s, \"dem_after_release_s\": %s}\n",
                 d.exposure_s, blur_px, covered, json_number(instruments_fraction).c_str(),
                 json_number(instruments_s).c_str(), json_number(dem_s).c_str());
   } else {
@@ -187,7 +190,7 @@ int bench_render(const BenchRenderOptions& opt) {
     std::printf("  %.1f frames/s on one thread (median of %d runs of %d frames)\n", fps, opt.repeats, opt.frames);
     if (opt.instruments)
       std::printf("instruments of %s, %.2g s after the release: %.2f s against the DEM's %.2f s = %.2f %%\n",
-                  opt.instruments_scene.empty() ? "the demo scene" : opt.instruments_scene.c_str(), opt.instruments_run_s,
+                  opt.instruments_scene.empty() ? "the EX scene" : opt.instruments_scene.c_str(), opt.instruments_run_s,
                   instruments_s, dem_s, 100 * instruments_fraction);
   }
   return 0;

@@ -14,10 +14,12 @@ struct BenchRenderOptions {
   double exposure_s = 0.001; // the lab's; longer exposures blur more and cost more sub-frames
   std::string png;           // if set, one frame is written there
   bool json = false;
-  // The instruments' share of a run: a scene with instruments ("": the embedded demo scene, with
-  // its photo cells, lasers, load cell and two cameras) run for this long after the release.
+  // The instruments' share of a run: a scene with instruments ("": the embedded EX scene, a
+  // lab-size release with ten photo cells, two lasers and two cameras; "demo": the demo scene)
+  // run for this long after the release.
   std::string instruments_scene;
   double instruments_run_s = 0.5;
+  std::string instruments_frames = "jpeg";  // the cameras' frame files (flume run --frames)
   bool instruments = true;
 };
 

@@ -99,6 +99,12 @@ int main(int argc, char** argv) {
                   "emulate a lab test's instruments (its test.toml: logger, photo cells, lasers, load\n"
                   "cell, cameras) instead of the scene's own; written to /instruments of the run file")
       ->check(CLI::ExistingFile);
+  std::string run_frames = "jpeg";
+  run->add_option("--frames", run_frames,
+                  "the cameras' frames, beside RUN.h5.frames/<camera>.avi (MJPG): jpeg (as the video\n"
+                  "stores them; cheap), png (lossless, as lab exports; 15x dearer to write) or none")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"jpeg", "png", "none"}));
 
   std::string import_dir, import_out;
   CLI::App* imp = app.add_subcommand("import", "Import a lab test (a folder in ../shared/lab-export/FORMAT.md's format:\n"
@@ -122,10 +128,15 @@ int main(int argc, char** argv) {
 
   std::string render_run_path, render_camera, render_out;
   CLI::App* rnd = app.add_subcommand("render", "Re-render a saved run's snapshots as one of its declared cameras saw them:\n"
-                                               "DIR/<camera>/NNNNNN.png and DIR/<camera>.avi (MJPG), one frame per snapshot.");
+                                               "DIR/<camera>/NNNNNN.jpg (or .png) and DIR/<camera>.avi (MJPG), one frame per\n"
+                                               "snapshot.");
   rnd->add_option("run", render_run_path, "run file (RUN.h5)")->required()->check(CLI::ExistingFile);
   rnd->add_option("--camera", render_camera, "camera id, as declared in the run's scene or lab test")->required();
   rnd->add_option("-o,--output", render_out, "output folder")->required();
+  std::string render_frames = "jpeg";
+  rnd->add_option("--frames", render_frames, "frame files: jpeg or png (lossless)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"jpeg", "png"}));
 
   ReplayOptions rpopt;
   std::string replay_path;
@@ -168,8 +179,13 @@ int main(int argc, char** argv) {
   brender->add_option("--png", bropt.png, "write one frame to this PNG file");
   brender->add_flag("--json", bropt.json, "print one JSON object");
   brender->add_option("--instruments-scene", bropt.instruments_scene,
-                      "scene whose instruments' cost is measured against its DEM (default: the demo scene)")
-      ->check(CLI::ExistingFile);
+                      "scene whose instruments' cost is measured against its DEM after the release;\n"
+                      "default: the EX scene (data/scenes/ex.toml: 10,000 grains, 10 photo cells, 2 lasers,\n"
+                      "2 cameras at 200 fps, about 2 minutes); \"demo\": the demo scene")
+      ->check(CLI::ExistingFile | CLI::IsMember({"demo"}));
+  brender->add_option("--instruments-frames", bropt.instruments_frames, "frame files of that run (flume run --frames)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"jpeg", "png", "none"}));
   brender->add_option("--instruments-run", bropt.instruments_run_s, "simulated seconds after the release for that")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
@@ -191,6 +207,7 @@ int main(int argc, char** argv) {
     if (*run) {
       ropt.output = out_path;
       ropt.progress = !quiet;
+      ropt.frames = parse_frame_format(run_frames, "--frames");
       Scene scene = scene_from(scene_path);
       if (seed >= 0) scene.run.seed = std::uint64_t(seed);
       if (!instruments_from.empty()) ropt.instruments = load_lab_test(instruments_from).instruments;
@@ -222,7 +239,10 @@ int main(int argc, char** argv) {
       return kOk;
     }
     if (*chk) return check(check_path);
-    if (*rnd) return render_run(render_run_path, render_camera, render_out) > 0 ? kOk : kIoError;
+    if (*rnd)
+      return render_run(render_run_path, render_camera, render_out, parse_frame_format(render_frames, "--frames")) > 0
+                 ? kOk
+                 : kIoError;
     if (*show) {
       std::cout << default_scene_text();
       return kOk;

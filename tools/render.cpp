@@ -2,6 +2,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include <stdexcept>
+
 #include "data/frames.hpp"
 #include "data/h5.hpp"
 #include "sensors/camera.hpp"
@@ -30,7 +32,9 @@ std::vector<CameraDecl> declared_cameras(const h5::Group& root, const std::strin
 
 }  // namespace
 
-int render_run(const std::string& run_path, const std::string& camera_id, const std::string& out_dir) {
+int render_run(const std::string& run_path, const std::string& camera_id, const std::string& out_dir,
+               FrameFormat format) {
+  if (format == FrameFormat::none) throw std::invalid_argument("render: --frames none would write nothing");
   h5::File f = h5::File::open(run_path, false);
   const std::string scene_text = f.root().open_group("scene").read_text("text");
   const Model model = compile_model(parse_scene(scene_text, run_path + ":/scene/text"));
@@ -45,6 +49,7 @@ int render_run(const std::string& run_path, const std::string& camera_id, const 
     throw SceneError(run_path, "camera", "no camera \"" + camera_id + "\" is declared in this run (" +
                                              (known.empty() ? "it declares none" : "it declares: " + known) + ")");
   const CameraRenderer renderer(*decl, model);
+  clear_frames(out_dir, camera_id);
   const h5::Group snaps = f.root().open_group("snapshots");
   const std::vector<std::string> names = snaps.children();
   CameraFrame frame;
@@ -60,11 +65,11 @@ int render_run(const std::string& run_path, const std::string& camera_id, const 
     // The noise of the camera's own frame at this time, so a snapshot that falls on a frame tick
     // re-renders to the very frame the run made.
     renderer.render(s, std::llround(s.t_s * decl->fps), model.seed, frame);
-    write_frame_png(out_dir, camera_id, std::int64_t(k), frame.image);
+    write_frame(out_dir, camera_id, std::int64_t(k), frame.image, format);
   }
   // Played at the snapshot rate; a frame per snapshot.
   const double fps = names.size() > 1 && t_last > t_first ? double(names.size() - 1) / (t_last - t_first) : 1.0;
-  const int n = write_frames_avi(out_dir, camera_id, fps);
+  const int n = write_frames_avi(out_dir, camera_id, fps, format);
   spdlog::info("rendered {} frames of camera {} to {}/{}/ and {}/{}.avi", n, camera_id, out_dir, camera_id, out_dir,
                camera_id);
   return n;

@@ -76,7 +76,7 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
   series.cameras = cameras.make_series();
   const std::string frames_dir = opt.output + ".frames";
   const FrameSink to_disk = [&](const std::string& camera, std::int64_t k, const cv::Mat& image) {
-    write_frame_png(frames_dir, camera, k, image);
+    write_frame(frames_dir, camera, k, image, opt.frames);
   };
   RunWriter writer;
   const std::string ckpt = checkpoint_path(opt.output);
@@ -87,6 +87,7 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
     writer = RunWriter::resume(opt.output, state.step);
     L->info("resuming at t = {:.4f} s (step {})", state.t_s, state.step);
   } else {
+    for (const CameraDecl& c : instruments.cameras) clear_frames(frames_dir, c.id);
     state = make_initial_state(model);
     initialize(model, state);
     writer = RunWriter::create(opt.output, model);
@@ -113,6 +114,7 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
     const double dem_t1 = omp_get_wtime();
     info.dem_wall_s += dem_t1 - dem_t0;
     if (state.t_s >= 0) {
+      info.dem_released_wall_s += dem_t1 - dem_t0;
       series.barrier_t_s.push_back(state.t_s);
       series.barrier_normal_n.push_back(state.loads.barrier_normal_n);
       series.barrier_dynamic_n.push_back(state.loads.barrier_dynamic_n);
@@ -161,15 +163,18 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
   std::signal(SIGINT, old_int);
   std::signal(SIGTERM, old_term);
   info.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  writer.finish(series, instruments, model.seed, info);
   for (const CameraDecl& c : instruments.cameras) {
-    const int frames = write_frames_avi(frames_dir, c.id, c.fps);
-    L->info("camera {}: {} frames in {}/{}/ and {}/{}.avi", c.id, frames, frames_dir, c.id, frames_dir, c.id);
+    const double avi_t0 = omp_get_wtime();
+    const int frames = write_frames_avi(frames_dir, c.id, c.fps, opt.frames);
+    info.instruments_wall_s += omp_get_wtime() - avi_t0;
+    if (frames > 0)
+      L->info("camera {}: {} frames in {}/{}/ and {}/{}.avi", c.id, frames, frames_dir, c.id, frames_dir, c.id);
   }
+  writer.finish(series, instruments, model.seed, info);
   std::filesystem::remove(ckpt);
   if (!instruments.empty())
-    L->info("instruments: {:.2f} s, {:.2f} % of the DEM's {:.1f} s", info.instruments_wall_s,
-            100.0 * info.instruments_wall_s / info.dem_wall_s, info.dem_wall_s);
+    L->info("instruments: {:.2f} s, {:.2f} % of the DEM's {:.1f} s after the release", info.instruments_wall_s,
+            100.0 * info.instruments_wall_s / info.dem_released_wall_s, info.dem_released_wall_s);
   L->info("wrote {} ({}; {:.1f} s wall, {} grains left the domain)", opt.output, info.status, info.wall_s,
           state.removed);
   return code;

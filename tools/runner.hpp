@@ -6,6 +6,7 @@
 #include <optional>
 #include <string>
 
+#include "data/frames.hpp"
 #include "sensors/instruments.hpp"
 #include "sim/scene.hpp"
 
@@ -30,6 +31,8 @@ struct RunOptions {
   // Instruments taken from a lab test (flume run --instruments TEST.toml); when absent, the
   // scene's own declarations are used.
   std::optional<InstrumentSet> instruments;
+  // The cameras' frames: RUN.h5.frames/<camera>/NNNNNN.jpg (or .png) and <camera>.avi.
+  FrameFormat frames = FrameFormat::jpeg;
 };
 
 // Returns an Exit code; scene and file errors propagate as exceptions (SceneError, H5Error).
@@ -39,5 +42,8 @@ std::string checkpoint_path(const std::string& output);
 
 // The scene `flume run` uses when none is given (data/scenes/demo.toml, compiled in).
 const std::string& default_scene_text();
+// The EX control test's scene (data/scenes/ex.toml, compiled in): a lab-size run with the lab's
+// instruments, for `flume bench render`.
+const std::string& ex_scene_text();
 
 }  // namespace flume
