@@ -153,6 +153,10 @@ void clear_frames(const std::string& dir, const std::string& camera) {
   fs::remove(fs::path(dir) / (camera + ".avi"));
 }
 
+bool has_frames(const std::string& dir, const std::string& camera, FrameFormat format) {
+  return format != FrameFormat::none && fs::exists(frame_path(dir, camera, 0, format));
+}
+
 void write_frame(const std::string& dir, const std::string& camera, std::int64_t index, const cv::Mat& image,
                  FrameFormat format) {
   if (format == FrameFormat::none) return;
@@ -167,7 +171,7 @@ void write_frame(const std::string& dir, const std::string& camera, std::int64_t
 }
 
 int write_frames_avi(const std::string& dir, const std::string& camera, double fps, FrameFormat format) {
-  if (format == FrameFormat::none || !fs::exists(frame_path(dir, camera, 0, format))) return 0;
+  if (!has_frames(dir, camera, format)) return 0;
   const std::string avi = (fs::path(dir) / (camera + ".avi")).string(), tmp = avi + ".tmp";
   std::optional<MjpegAviWriter> video;
   int n = 0;

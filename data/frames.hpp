@@ -25,6 +25,9 @@ const char* frame_format_name(FrameFormat format);
 // Removes a camera's frames and video under `dir` (a fresh run or render starts from none).
 void clear_frames(const std::string& dir, const std::string& camera);
 
+// Whether `dir` holds frame 0 of `camera` in `format` (a resumed run must go on in its format).
+bool has_frames(const std::string& dir, const std::string& camera, FrameFormat format);
+
 // Writes frame `index` of `camera` under `dir` (nothing for FrameFormat::none).
 void write_frame(const std::string& dir, const std::string& camera, std::int64_t index, const cv::Mat& image,
                  FrameFormat format);

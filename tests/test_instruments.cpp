@@ -218,7 +218,9 @@ TEST_CASE("the sampler finds each cell's grains as a search of all grains would"
   const double ys[] = {0.10, 0.102, 0.09, 0.10, 0.14, 0.05, 0.1, 0.1};
   for (int k = 0; k < 8; ++k) {
     PhotoDecl c = proto;
-    c.id = c.column = "P" + std::to_string(k);
+    c.id = "P";  // (not "P" + ...: GCC 12 warns falsely of an overlapping memcpy)
+    c.id += std::to_string(k);
+    c.column = c.id;
     c.x_m = xs[k], c.y_m = ys[k];
     set.photo.push_back(c);
   }

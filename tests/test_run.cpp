@@ -278,6 +278,19 @@ tvec_m = [-0.25, 0.05, 0.6]
     }
     CHECK(read == jpegs.size());
   }
+
+  // Interrupted at t = 0.2 s and resumed, the run makes the same frames; it keeps its format.
+  const std::string cut = temp_path("cam-cut.h5");
+  REQUIRE(run_text(text, cut, 2, 30000) == kInterrupted);
+  CHECK_THROWS_WITH(run_text(text, cut, 2, -1, true, FrameFormat::png), Catch::Contains("resume it with --frames jpeg"));
+  REQUIRE(run_text(text, cut, 2, -1, true) == kOk);
+  for (const char* name : {"000000.jpg", "000020.jpg", "000040.jpg"}) {
+    std::ifstream a(jframes / "side" / name, std::ios::binary), b(fs::path(cut + ".frames") / "side" / name, std::ios::binary);
+    const std::string fa((std::istreambuf_iterator<char>(a)), {}), fb((std::istreambuf_iterator<char>(b)), {});
+    INFO(name);
+    CHECK((!fa.empty() && fa == fb));
+  }
+  CHECK(fs::file_size(fs::path(cut + ".frames") / "side.avi") == fs::file_size(jframes / "side.avi"));
 }
 
 TEST_CASE("the run file holds the scene, snapshots and series", "[run][output]") {

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <csignal>
 #include <filesystem>
+#include <stdexcept>
 
 #include "data/checkpoint.hpp"
 #include "data/frames.hpp"
@@ -83,6 +84,11 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
   if (opt.resume) {
     if (!std::filesystem::exists(ckpt))
       throw h5::H5Error(ckpt + ": no checkpoint to resume from (run without --resume to start afresh)");
+    for (const CameraDecl& c : instruments.cameras)
+      for (const FrameFormat other : {FrameFormat::jpeg, FrameFormat::png})
+        if (other != opt.frames && has_frames(frames_dir, c.id, other))
+          throw std::invalid_argument(frames_dir + "/" + c.id + ": the run began with " + frame_format_name(other) +
+                                      " frames; resume it with --frames " + frame_format_name(other));
     load_checkpoint(ckpt, model, state, series);
     writer = RunWriter::resume(opt.output, state.step);
     L->info("resuming at t = {:.4f} s (step {})", state.t_s, state.step);
