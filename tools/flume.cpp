@@ -101,8 +101,9 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   std::string run_frames = "jpeg";
   run->add_option("--frames", run_frames,
-                  "the cameras' frames, beside RUN.h5.frames/<camera>.avi (MJPG): jpeg (as the video\n"
-                  "stores them; cheap), png (lossless, as lab exports; 15x dearer to write) or none")
+                  "the cameras' frame files in RUN.h5.frames/<camera>/, put together as <camera>.avi\n"
+                  "(MJPG): jpeg (as the video stores them; cheap), png (lossless, as lab exports; 15x\n"
+                  "dearer to write) or none (no files, no video: the cameras' truth only)")
       ->capture_default_str()
       ->check(CLI::IsMember({"jpeg", "png", "none"}));
 
