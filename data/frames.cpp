@@ -79,8 +79,11 @@ class MjpegAviWriter {
 
   void add(const std::vector<std::uint8_t>& jpeg) {
     const long at = std::ftell(f_);
-    if (double(at) + double(jpeg.size()) > double(std::numeric_limits<std::uint32_t>::max()) / 2)
-      throw h5::H5Error(path_ + ": the video would exceed the 2 GB an AVI 1.0 file may hold; write PNG frames instead");
+    // This chunk with its header and pad, and the index with this entry: sizes are read as signed
+    // 32-bit numbers by some players.
+    const double end = double(at) + 8 + double(jpeg.size() + 1) + 8 + 16.0 * double(index_.size() + 1);
+    if (end > double(std::numeric_limits<std::int32_t>::max()))
+      throw h5::H5Error(path_ + ": the video would exceed the 2 GB an AVI 1.0 file may hold (the frames are kept)");
     index_.push_back({std::uint32_t(at - kMoviTag), std::uint32_t(jpeg.size())});
     largest_ = std::max(largest_, std::uint32_t(jpeg.size()));
     tag("00dc"), u32(std::uint32_t(jpeg.size()));
@@ -170,25 +173,31 @@ void write_frame(const std::string& dir, const std::string& camera, std::int64_t
   fs::rename(tmp, path);
 }
 
-int write_frames_avi(const std::string& dir, const std::string& camera, double fps, FrameFormat format) {
-  if (!has_frames(dir, camera, format)) return 0;
+void write_frames_avi(const std::string& dir, const std::string& camera, std::int64_t frames, double fps,
+                      FrameFormat format) {
+  if (format == FrameFormat::none || frames <= 0) return;
   const std::string avi = (fs::path(dir) / (camera + ".avi")).string(), tmp = avi + ".tmp";
-  std::optional<MjpegAviWriter> video;
-  int n = 0;
-  for (;; ++n) {
-    const fs::path path = frame_path(dir, camera, n, format);
-    if (!fs::exists(path)) break;
-    std::vector<std::uint8_t> jpeg = slurp(path);
-    const cv::Mat image = format == FrameFormat::png || !video ? cv::imdecode(jpeg, cv::IMREAD_COLOR) : cv::Mat();
-    if ((format == FrameFormat::png || !video) && image.empty())
-      throw h5::H5Error(path.string() + ": not a readable frame");
-    if (format == FrameFormat::png) jpeg = encode(image, FrameFormat::jpeg, path.string());
-    if (!video) video.emplace(tmp, image.cols, image.rows, fps);
-    video->add(jpeg);
+  try {
+    std::optional<MjpegAviWriter> video;
+    for (std::int64_t k = 0; k < frames; ++k) {
+      const fs::path path = frame_path(dir, camera, k, format);
+      if (!fs::exists(path)) throw h5::H5Error(path.string() + ": frame missing, the video is not made");
+      std::vector<std::uint8_t> jpeg = slurp(path);
+      // PNG frames are decoded to be encoded as JPEG; of JPEG frames only the first, for the size.
+      const bool decode = format == FrameFormat::png || !video;
+      const cv::Mat image = decode ? cv::imdecode(jpeg, cv::IMREAD_COLOR) : cv::Mat();
+      if (decode && image.empty()) throw h5::H5Error(path.string() + ": not a readable frame");
+      if (format == FrameFormat::png) jpeg = encode(image, FrameFormat::jpeg, path.string());
+      if (!video) video.emplace(tmp, image.cols, image.rows, fps);
+      video->add(jpeg);
+    }
+    video->finish();
+  } catch (...) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+    throw;
   }
-  video->finish();
   fs::rename(tmp, avi);
-  return n;
 }
 
 }  // namespace flume

@@ -5,7 +5,7 @@
 // JPEG is the default because a run writes frames at the camera's rate on its stepping thread:
 // a 640 x 480 frame of the demo encodes in 0.9 ms as JPEG (quality 95, 61 kB, PSNR 41 dB against
 // the rendered image) against 16 ms as PNG (400 kB: the sensor noise does not compress). MJPG is
-// JPEG frames in an AVI, so the video is put together from the JPEG files without decoding them.
+// JPEG frames in an AVI, so the video is put together from the JPEG files without re-encoding them.
 //
 // Each frame is written atomically, so an interrupted run never leaves a half frame; a resumed run
 // rewrites the frames after its checkpoint (rendering is deterministic).
@@ -32,8 +32,10 @@ bool has_frames(const std::string& dir, const std::string& camera, FrameFormat f
 void write_frame(const std::string& dir, const std::string& camera, std::int64_t index, const cv::Mat& image,
                  FrameFormat format);
 
-// Puts DIR/<camera>/NNNNNN.<format>, from 0 up to the first missing number, into DIR/<camera>.avi
-// (MJPG) at `fps`: JPEG frames as they are, PNG frames encoded as JPEG. Returns the frame count.
-int write_frames_avi(const std::string& dir, const std::string& camera, double fps, FrameFormat format);
+// Puts DIR/<camera>/NNNNNN.<format>, frames 0 .. frames - 1, into DIR/<camera>.avi (MJPG) at
+// `fps`: JPEG frames as they are, PNG frames encoded as JPEG. Throws H5Error naming a missing or
+// unreadable frame, or a video past AVI 1.0's 2 GB (no partial video is left).
+void write_frames_avi(const std::string& dir, const std::string& camera, std::int64_t frames, double fps,
+                      FrameFormat format);
 
 }  // namespace flume

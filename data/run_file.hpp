@@ -33,7 +33,7 @@ struct RunInfo {
   int threads = 1;
   double dem_wall_s = 0;           // in step() (this session, when resumed)
   double dem_released_wall_s = 0;  // of which from the release on, while the instruments work
-  double instruments_wall_s = 0;   // sampling the instruments, rendering and writing the cameras' frames
+  double instruments_wall_s = 0;   // sampling the instruments, rendering and writing frames and videos
 };
 
 class RunWriter {

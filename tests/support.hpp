@@ -1,6 +1,7 @@
 #pragma once
 // Helpers shared by the tests: small hand-built models for single-contact experiments.
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <numbers>
@@ -20,6 +21,11 @@ namespace flume::test {
 constexpr double rho = 2650.0;
 
 inline double sphere_mass(double r) { return rho * 4.0 / 3.0 * std::numbers::pi * r * r * r; }
+
+// Equal to the bit (NaN, "no grain under the laser", equals itself here).
+inline bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
+  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0);
+}
 
 // A model with no walls and no gravity; the same law for grain-grain and grain-wall contacts,
 // damping from restitution e, and dt = shortest contact / steps_per_contact.

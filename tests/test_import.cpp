@@ -24,6 +24,7 @@
 #include "tools/inspect.hpp"
 
 using namespace flume;
+using flume::test::same_bits;
 using Catch::Matchers::Contains;
 namespace fs = std::filesystem;
 
@@ -147,10 +148,6 @@ const InstrumentRecord& find(const TestFile& t, const std::string& id) {
     if (r.id == id) return r;
   FAIL("no instrument " << id);
   return t.instruments.front();
-}
-
-bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
-  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0);
 }
 
 // A small PNG of the given size: grey levels or RGB from a pattern.

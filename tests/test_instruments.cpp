@@ -206,12 +206,23 @@ TEST_CASE("a photo cell's covered fraction of its window", "[sensors][photo]") {
 }
 
 TEST_CASE("the sampler finds each cell's grains as a search of all grains would", "[sensors][photo]") {
-  // The sampler bins the grains to the cells in one pass (sensors/recorder.cpp); here cells
-  // crowd together, their reaches overlapping, some at the very same x, and 4,000 random grains
-  // of two sizes lie over them. Each cell's covered fraction must equal window_shade's, which
-  // searches every grain, and its count the grains within its reach.
+  // The sampler bins the grains to the cells and lasers in one pass (sensors/recorder.cpp); here
+  // they crowd together, their reaches (of three sizes) overlapping, some at the very same x, and
+  // 4,000 random grains of two sizes lie over them. Each cell's covered fraction must equal
+  // window_shade's, which searches every grain, and its count the grains within its reach; and
+  // every channel must be what a sampler of that instrument alone records.
   InstrumentSet set = parse_instruments(kDecl, "scene.toml", true);
+  const LaserDecl laser = set.lasers[0];
   set.lasers.clear();
+  const double laser_x[] = {0.305, 0.33, 0.31}, laser_y[] = {0.1, 0.1, 0.12}, footprint[] = {0.006, 0.0, 0.02};
+  for (int k = 0; k < 3; ++k) {
+    LaserDecl l = laser;
+    l.id = "L";
+    l.id += std::to_string(k);
+    l.column = l.id;
+    l.x_m = laser_x[k], l.y_m = laser_y[k], l.footprint_half_width_m = footprint[k];
+    set.lasers.push_back(l);
+  }
   const PhotoDecl proto = set.photo[0];
   set.photo.clear();
   const double xs[] = {0.30, 0.305, 0.31, 0.33, 0.33, 0.36, 0.2, 0.45};
@@ -231,7 +242,7 @@ TEST_CASE("the sampler finds each cell's grains as a search of all grains would"
   auto uniform = [&h] { return double((h = h * 6364136223846793005ull + 1442695040888963407ull) >> 11) * 0x1p-53; };
   for (int p = 0; p < 4000; ++p) {
     const double r = uniform() < 0.5 ? 0.002 : 0.006;
-    x.emplace_back(0.15 + 0.35 * uniform(), 0.2 * uniform(), 0.02), radii.push_back(r);
+    x.emplace_back(0.15 + 0.35 * uniform(), 0.2 * uniform(), 0.02 + 0.03 * uniform()), radii.push_back(r);
   }
   State s = state_of(m, x, radii);
   const SampledChannels truth = record(set, m, s, 0.0, 1e-4, [](State&) {});
@@ -244,6 +255,17 @@ TEST_CASE("the sampler finds each cell's grains as a search of all grains would"
     CHECK(count > 0);
     CHECK(truth.channel(c.id + "/count")[0] == count);
     CHECK(truth.channel(c.id + "/shade")[0] == window_shade(c, s));
+  }
+  for (std::size_t k = 0; k < set.photo.size() + set.lasers.size(); ++k) {
+    InstrumentSet alone;
+    alone.logger = set.logger;
+    if (k < set.photo.size()) alone.photo = {set.photo[k]};
+    else alone.lasers = {set.lasers[k - set.photo.size()]};
+    const SampledChannels own = record(alone, m, s, 0.0, 1e-4, [](State&) {});
+    for (std::size_t c = 0; c < own.names.size(); ++c) {
+      INFO(own.names[c]);
+      CHECK(same_bits(own.values[c], truth.channel(own.names[c])));
+    }
   }
 }
 

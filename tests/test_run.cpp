@@ -110,12 +110,10 @@ Final read_final(const std::string& path) {
   return out;
 }
 
-// Equal to the bit (NaN, "no grain under the laser", equals itself here).
 bool same_bits(const std::vector<std::vector<double>>& a, const std::vector<std::vector<double>>& b) {
   if (a.size() != b.size()) return false;
   for (std::size_t k = 0; k < a.size(); ++k)
-    if (a[k].size() != b[k].size() || std::memcmp(a[k].data(), b[k].data(), a[k].size() * sizeof(double)) != 0)
-      return false;
+    if (!test::same_bits(a[k], b[k])) return false;
   return true;
 }
 
@@ -279,18 +277,30 @@ tvec_m = [-0.25, 0.05, 0.6]
     CHECK(read == jpegs.size());
   }
 
-  // Interrupted at t = 0.2 s and resumed, the run makes the same frames; it keeps its format.
+  // Interrupted at t = 0.225 s, past the checkpoint at 0.2 s, and resumed: the run rewrites frames
+  // 21 and 22 and makes the same frames and video as the uninterrupted run. It keeps its format.
   const std::string cut = temp_path("cam-cut.h5");
-  REQUIRE(run_text(text, cut, 2, 30000) == kInterrupted);
+  REQUIRE(run_text(text, cut, 2, 32500) == kInterrupted);
+  REQUIRE(fs::exists(fs::path(cut + ".frames") / "side" / "000022.jpg"));
   CHECK_THROWS_WITH(run_text(text, cut, 2, -1, true, FrameFormat::png), Catch::Contains("resume it with --frames jpeg"));
   REQUIRE(run_text(text, cut, 2, -1, true) == kOk);
-  for (const char* name : {"000000.jpg", "000020.jpg", "000040.jpg"}) {
-    std::ifstream a(jframes / "side" / name, std::ios::binary), b(fs::path(cut + ".frames") / "side" / name, std::ios::binary);
-    const std::string fa((std::istreambuf_iterator<char>(a)), {}), fb((std::istreambuf_iterator<char>(b)), {});
+  auto bytes = [](const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(in)), {});
+  };
+  for (int k = 0; k <= 40; ++k) {
+    char name[16];
+    std::snprintf(name, sizeof name, "%06d.jpg", k);
+    const std::string a = bytes(jframes / "side" / name), b = bytes(fs::path(cut + ".frames") / "side" / name);
     INFO(name);
-    CHECK((!fa.empty() && fa == fb));
+    CHECK((!a.empty() && a == b));
   }
-  CHECK(fs::file_size(fs::path(cut + ".frames") / "side.avi") == fs::file_size(jframes / "side.avi"));
+  CHECK(bytes(fs::path(cut + ".frames") / "side.avi") == bytes(jframes / "side.avi"));
+  // A run begun without frame files cannot go on with them (its video would lack the first).
+  const std::string bare = temp_path("cam-none.h5");
+  REQUIRE(run_text(text, bare, 2, 32500, false, FrameFormat::none) == kInterrupted);
+  CHECK(!fs::exists(fs::path(bare + ".frames") / "side"));
+  CHECK_THROWS_WITH(run_text(text, bare, 2, -1, true), Catch::Contains("resume it with --frames none"));
 }
 
 TEST_CASE("the run file holds the scene, snapshots and series", "[run][output]") {

@@ -172,7 +172,7 @@ int bench_render(const BenchRenderOptions& opt) {
       dem_s = f.root().attr_double("dem_released_wall_s");
       instruments_s = f.root().attr_double("instruments_wall_s");
     }
-    instruments_fraction = instruments_s / dem_s;
+    instruments_fraction = dem_s > 0 ? instruments_s / dem_s : NAN;
     std::filesystem::remove_all(dir);
   }
   if (opt.json) {

@@ -69,7 +69,8 @@ int render_run(const std::string& run_path, const std::string& camera_id, const 
   }
   // Played at the snapshot rate; a frame per snapshot.
   const double fps = names.size() > 1 && t_last > t_first ? double(names.size() - 1) / (t_last - t_first) : 1.0;
-  const int n = write_frames_avi(out_dir, camera_id, fps, format);
+  const auto n = int(names.size());
+  write_frames_avi(out_dir, camera_id, n, fps, format);
   spdlog::info("rendered {} frames of camera {} to {}/{}/ and {}/{}.avi", n, camera_id, out_dir, camera_id, out_dir,
                camera_id);
   return n;

@@ -84,16 +84,23 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
   if (opt.resume) {
     if (!std::filesystem::exists(ckpt))
       throw h5::H5Error(ckpt + ": no checkpoint to resume from (run without --resume to start afresh)");
-    for (const CameraDecl& c : instruments.cameras)
-      for (const FrameFormat other : {FrameFormat::jpeg, FrameFormat::png})
-        if (other != opt.frames && has_frames(frames_dir, c.id, other))
-          throw std::invalid_argument(frames_dir + "/" + c.id + ": the run began with " + frame_format_name(other) +
-                                      " frames; resume it with --frames " + frame_format_name(other));
     load_checkpoint(ckpt, model, state, series);
+    // The frames so far must be in the format the run goes on with (the video is made of them all).
+    for (std::size_t c = 0; c < instruments.cameras.size(); ++c) {
+      const std::string dir = frames_dir + "/" + instruments.cameras[c].id;
+      for (const FrameFormat other : {FrameFormat::jpeg, FrameFormat::png})
+        if (other != opt.frames && has_frames(frames_dir, instruments.cameras[c].id, other))
+          throw std::invalid_argument(dir + ": the run began with " + frame_format_name(other) +
+                                      " frames; resume it with --frames " + frame_format_name(other));
+      if (opt.frames != FrameFormat::none && !series.cameras[c].t_s.empty() &&
+          !has_frames(frames_dir, instruments.cameras[c].id, opt.frames))
+        throw std::invalid_argument(dir + ": the run began without frame files; resume it with --frames none");
+    }
     writer = RunWriter::resume(opt.output, state.step);
     L->info("resuming at t = {:.4f} s (step {})", state.t_s, state.step);
   } else {
     for (const CameraDecl& c : instruments.cameras) clear_frames(frames_dir, c.id);
+    std::filesystem::remove(ckpt);  // an earlier run's, which a later --resume must not take up
     state = make_initial_state(model);
     initialize(model, state);
     writer = RunWriter::create(opt.output, model);
@@ -169,16 +176,24 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
   std::signal(SIGINT, old_int);
   std::signal(SIGTERM, old_term);
   info.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  for (const CameraDecl& c : instruments.cameras) {
+  // The videos, before the run file is finished so that their time counts with the instruments'; a
+  // video that cannot be made is reported, and the run file is finished all the same.
+  for (std::size_t c = 0; c < instruments.cameras.size() && opt.frames != FrameFormat::none; ++c) {
+    const std::string& id = instruments.cameras[c].id;
+    const auto frames = std::int64_t(series.cameras[c].t_s.size());
     const double avi_t0 = omp_get_wtime();
-    const int frames = write_frames_avi(frames_dir, c.id, c.fps, opt.frames);
+    try {
+      write_frames_avi(frames_dir, id, frames, instruments.cameras[c].fps, opt.frames);
+      if (frames > 0) L->info("camera {}: {} frames in {}/{}/ and {}/{}.avi", id, frames, frames_dir, id, frames_dir, id);
+    } catch (const std::exception& e) {  // a frame missing or unreadable, the disk full
+      L->error("camera {}: {}", id, e.what());
+      if (code == kOk) code = kIoError;
+    }
     info.instruments_wall_s += omp_get_wtime() - avi_t0;
-    if (frames > 0)
-      L->info("camera {}: {} frames in {}/{}/ and {}/{}.avi", c.id, frames, frames_dir, c.id, frames_dir, c.id);
   }
   writer.finish(series, instruments, model.seed, info);
   std::filesystem::remove(ckpt);
-  if (!instruments.empty())
+  if (!instruments.empty() && info.dem_released_wall_s > 0)
     L->info("instruments: {:.2f} s, {:.2f} % of the DEM's {:.1f} s after the release", info.instruments_wall_s,
             100.0 * info.instruments_wall_s / info.dem_released_wall_s, info.dem_released_wall_s);
   L->info("wrote {} ({}; {:.1f} s wall, {} grains left the domain)", opt.output, info.status, info.wall_s,
