@@ -36,12 +36,17 @@ void mean_sd(const std::vector<double>& v, double& mean, double& sd) {
   sd = v.size() > 1 ? std::sqrt(sd / double(v.size() - 1)) : 0.0;
 }
 
+// Samples in a window (t evenly spaced, at least two samples), at least one.
+std::size_t window_samples(const std::vector<double>& t, double window_s) {
+  const double dt = (t.back() - t.front()) / double(t.size() - 1);
+  return std::max<std::size_t>(1, std::size_t(std::llround(window_s / dt)));
+}
+
 }  // namespace
 
 std::vector<double> moving_average(const std::vector<double>& t, const std::vector<double>& v, double window_s) {
   if (t.size() < 2) return v;
-  const double dt = (t.back() - t.front()) / double(t.size() - 1);
-  const std::size_t w = std::max<std::size_t>(1, std::size_t(std::llround(window_s / dt)));
+  const std::size_t w = window_samples(t, window_s);
   std::vector<double> out(v.size());
   double sum = 0;
   for (std::size_t i = 0; i < v.size(); ++i) {
@@ -54,8 +59,7 @@ std::vector<double> moving_average(const std::vector<double>& t, const std::vect
 
 double windowed_peak(const std::vector<double>& t, const std::vector<double>& v, double window_s) {
   if (t.size() < 2) return v.empty() ? 0.0 : v.front();
-  const double dt = (t.back() - t.front()) / double(t.size() - 1);
-  const std::size_t w = std::max<std::size_t>(1, std::size_t(std::llround(window_s / dt)));
+  const std::size_t w = window_samples(t, window_s);
   const std::vector<double> mean = moving_average(t, v, window_s);
   // Only full windows count: a partial one at the start is not yet an average over the window.
   return mean.size() >= w ? *std::max_element(mean.begin() + std::ptrdiff_t(w - 1), mean.end()) : -INFINITY;

@@ -26,10 +26,8 @@ void CameraSampler::observe(const State& state, double dt_s, std::uint64_t seed,
                             const FrameSink& sink) {
   if (state.t_s < 0) return;
   std::vector<std::size_t> due;
-  for (std::size_t c = 0; c < renderers_.size(); ++c) {
-    const auto k = std::int64_t(series[c].t_s.size());
-    if (state.t_s >= double(k) / renderers_[c].decl().fps - 0.5 * dt_s) due.push_back(c);
-  }
+  for (std::size_t c = 0; c < renderers_.size(); ++c)
+    if (state.t_s >= double(series[c].t_s.size()) / renderers_[c].decl().fps - 0.5 * dt_s) due.push_back(c);
   if (due.empty()) return;
   // Cameras whose frames fall on the same step (cameras at one rate, as the lab's) render and
   // write side by side, one per thread: they share nothing but the state they read.
