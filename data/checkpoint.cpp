@@ -1,6 +1,8 @@
 #include "data/checkpoint.hpp"
 
+#include <cstdlib>
 #include <filesystem>
+#include <string>
 
 #include "sim/neighbors.hpp"
 
@@ -14,6 +16,29 @@ std::vector<std::int64_t> widen(const std::vector<T>& v) {
 template <class T>
 std::vector<T> narrow(const std::vector<std::int64_t>& v) {
   return std::vector<T>(v.begin(), v.end());
+}
+
+// A damaged checkpoint must not be indexed out of bounds: its arrays must agree.
+void check_consistent(const std::string& path, const Model& model, const State& s, const PairRecords& pairs) {
+  const std::size_t n = s.x_m.size();
+  auto fail = [&](const std::string& what) { throw h5::H5Error(path + ": damaged checkpoint: " + what); };
+  for (std::size_t len : {s.v_m_s.size(), s.w_rad_s.size(), s.v_half_m_s.size(), s.w_half_rad_s.size(),
+                          s.x_next_m.size(), s.r_m.size(), s.inv_mass_kg.size(), s.inv_inertia_kg_m2.size(),
+                          s.id.size(), s.x_at_build_m.size()})
+    if (len != n) fail("the grain arrays differ in length");
+  const std::size_t np = pairs.size();
+  if (pairs.j.size() != np || pairs.image_x.size() != np || pairs.image_y.size() != np || pairs.shear.size() != np)
+    fail("the pair arrays differ in length");
+  for (std::size_t k = 0; k < np; ++k)
+    if (pairs.i[k] < 0 || pairs.i[k] >= pairs.j[k] || std::size_t(pairs.j[k]) >= n || std::abs(pairs.image_x[k]) > 1 ||
+        std::abs(pairs.image_y[k]) > 1)
+      fail("pair " + std::to_string(k) + " names no pair of grains");
+  const WallPairList& W = s.wall_pairs;
+  if (W.wall.size() != W.size() || W.shear.size() != W.size()) fail("the wall pair arrays differ in length");
+  for (std::size_t k = 0; k < W.size(); ++k)
+    if (W.p[k] < 0 || std::size_t(W.p[k]) >= n || W.wall[k] < 0 || std::size_t(W.wall[k]) >= model.walls.size() ||
+        (k > 0 && W.p[k] < W.p[k - 1]))
+      fail("wall pair " + std::to_string(k) + " names no grain and wall in order");
 }
 
 void write_series(const h5::Group& g, const RunSeries& s) {
@@ -89,19 +114,22 @@ void save_checkpoint(const std::string& path, const Model& model, const State& s
     g.write("x_m", s.x_m);
     g.write("v_m_s", s.v_m_s);
     g.write("w_rad_s", s.w_rad_s);
-    g.write("f_n", s.f_n);
-    g.write("torque_nm", s.torque_nm);
+    g.write("v_half_m_s", s.v_half_m_s);
+    g.write("w_half_rad_s", s.w_half_rad_s);
+    g.write("x_next_m", s.x_next_m);
+    r.attr("next_moved2_m2", s.next_moved2_m2);
     g.write("r_m", s.r_m);
     g.write("inv_mass_kg", s.inv_mass_kg);
     g.write("inv_inertia_kg_m2", s.inv_inertia_kg_m2);
     g.write("id", s.id);
     g.write("x_at_build_m", s.x_at_build_m);
     h5::Group p = r.group("pairs");
-    p.write("i", widen(s.pairs.i));
-    p.write("j", widen(s.pairs.j));
-    p.write("image_x", widen(s.pairs.image_x));
-    p.write("image_y", widen(s.pairs.image_y));
-    p.write("shear_m", s.pairs.shear);
+    const PairRecords pairs = grain_pairs(s);
+    p.write("i", widen(pairs.i));
+    p.write("j", widen(pairs.j));
+    p.write("image_x", widen(pairs.image_x));
+    p.write("image_y", widen(pairs.image_y));
+    p.write("shear_m", pairs.shear);
     h5::Group w = r.group("wall_pairs");
     w.write("p", widen(s.wall_pairs.p));
     w.write("wall", widen(s.wall_pairs.wall));
@@ -128,24 +156,29 @@ void load_checkpoint(const std::string& path, const Model& model, State& s, RunS
   s.x_m = g.read_vec3("x_m");
   s.v_m_s = g.read_vec3("v_m_s");
   s.w_rad_s = g.read_vec3("w_rad_s");
-  s.f_n = g.read_vec3("f_n");
-  s.torque_nm = g.read_vec3("torque_nm");
+  s.v_half_m_s = g.read_vec3("v_half_m_s");
+  s.w_half_rad_s = g.read_vec3("w_half_rad_s");
+  s.x_next_m = g.read_vec3("x_next_m");
+  s.next_moved2_m2 = r.attr_double("next_moved2_m2");
+  s.v_half_out_m_s.resize(s.x_m.size()), s.w_half_out_rad_s.resize(s.x_m.size());
   s.r_m = g.read_doubles("r_m");
   s.inv_mass_kg = g.read_doubles("inv_mass_kg");
   s.inv_inertia_kg_m2 = g.read_doubles("inv_inertia_kg_m2");
   s.id = g.read_uint32("id");
   s.x_at_build_m = g.read_vec3("x_at_build_m");
   h5::Group p = r.open_group("pairs");
-  s.pairs.i = narrow<Index>(p.read_int64("i"));
-  s.pairs.j = narrow<Index>(p.read_int64("j"));
-  s.pairs.image_x = narrow<std::int8_t>(p.read_int64("image_x"));
-  s.pairs.image_y = narrow<std::int8_t>(p.read_int64("image_y"));
-  s.pairs.shear = p.read_vec3("shear_m");
+  PairRecords pairs;
+  pairs.i = narrow<Index>(p.read_int64("i"));
+  pairs.j = narrow<Index>(p.read_int64("j"));
+  pairs.image_x = narrow<std::int8_t>(p.read_int64("image_x"));
+  pairs.image_y = narrow<std::int8_t>(p.read_int64("image_y"));
+  pairs.shear = p.read_vec3("shear_m");
   h5::Group w = r.open_group("wall_pairs");
   s.wall_pairs.p = narrow<Index>(w.read_int64("p"));
   s.wall_pairs.wall = narrow<std::int16_t>(w.read_int64("wall"));
   s.wall_pairs.shear = w.read_vec3("shear_m");
-  index_contact_lists(s);
+  check_consistent(path, model, s, pairs);
+  index_contact_lists(s, pairs);
   s.loads.force_n.assign(model.walls.size(), Vec3::Zero());
   read_series(r.open_group("series"), series);
 }

@@ -17,16 +17,16 @@ Energy energy(const Model& model, const State& s) {
     e.rotational_j += 0.5 / s.inv_inertia_kg_m2[p] * s.w_rad_s[p].squaredNorm();
     e.potential_j -= m * model.gravity_m_s2.dot(s.x_m[p]);
   }
-  const PairList& L = s.pairs;
-  const Vec3 box(model.periodic.x_len_m, model.periodic.y_len_m, 0.0);
-  for (std::size_t k = 0; k < L.size(); ++k) {
-    Vec3 xj = s.x_m[L.j[k]];
-    xj.x() += L.image_x[k] * box.x();
-    xj.y() += L.image_y[k] * box.y();
-    const double overlap = s.r_m[L.i[k]] + s.r_m[L.j[k]] - (s.x_m[L.i[k]] - xj).norm();
-    if (overlap > 0) e.elastic_j += 0.5 * model.grain_grain.kn_n_per_m * overlap * overlap;
-    e.elastic_j += 0.5 * model.grain_grain.kt_n_per_m * L.shear[k].squaredNorm();
-  }
+  const ContactList& C = s.contacts;
+  const ImageShifts shifts(model);
+  for (std::size_t p = 0; p < s.size(); ++p)
+    for (std::int32_t k = C.start[p]; k < C.start[p + 1]; ++k) {
+      if (C.flags[k] & ContactList::kSecond) continue;  // each pair once
+      const Index q = C.partner[k];
+      const double overlap = s.r_m[p] + s.r_m[q] - shifts.separation(s.x_m[p], s.x_m[q], C.flags[k]).norm();
+      if (overlap > 0) e.elastic_j += 0.5 * model.grain_grain.kn_n_per_m * overlap * overlap;
+      e.elastic_j += 0.5 * model.grain_grain.kt_n_per_m * C.contact[k].shear_m.squaredNorm();
+    }
   const WallPairList& W = s.wall_pairs;
   for (std::size_t k = 0; k < W.size(); ++k) {
     const Wall& w = model.walls[W.wall[k]];

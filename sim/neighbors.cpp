@@ -65,10 +65,12 @@ void permute(std::vector<T>& v, const std::vector<Index>& order) {
 }
 
 // Reorders (or, with fewer indices, filters) every per-grain array: row k <- row order[k].
+// The integrator's scratch (x_next_m, the half-step outputs) holds nothing yet and is only resized.
 void permute_grains(State& s, const std::vector<Index>& order) {
-  permute(s.x_m, order), permute(s.v_m_s, order), permute(s.w_rad_s, order), permute(s.f_n, order);
-  permute(s.torque_nm, order), permute(s.r_m, order), permute(s.inv_mass_kg, order);
-  permute(s.inv_inertia_kg_m2, order), permute(s.id, order);
+  permute(s.x_m, order), permute(s.v_m_s, order), permute(s.w_rad_s, order);
+  permute(s.v_half_m_s, order), permute(s.w_half_rad_s, order);
+  permute(s.r_m, order), permute(s.inv_mass_kg, order), permute(s.inv_inertia_kg_m2, order), permute(s.id, order);
+  s.x_next_m.resize(order.size()), s.v_half_out_m_s.resize(order.size()), s.w_half_out_rad_s.resize(order.size());
 }
 
 struct Grid {
@@ -116,27 +118,35 @@ Grid make_grid(const Model& model, const State& s) {
 
 }  // namespace
 
-void index_contact_lists(State& s) {
+ImageShifts::ImageShifts(const Model& model) {
+  for (int f = 0; f <= ContactList::kShiftBits; ++f) {
+    const double sx = ContactList::image_x(std::uint8_t(f)) * model.periodic.x_len_m;
+    const double sy = ContactList::image_y(std::uint8_t(f)) * model.periodic.y_len_m;
+    const bool second = f & ContactList::kSecond;
+    shift_[f][0] = second ? sx : 0.0, shift_[f][1] = second ? sy : 0.0;
+    shift_[f][2] = second ? 0.0 : sx, shift_[f][3] = second ? 0.0 : sy;
+  }
+}
+
+void index_contact_lists(State& s, const PairRecords& P) {
   const std::size_t n = s.size();
-  PairList& L = s.pairs;
-  L.force.assign(L.size(), Vec3::Zero());
-  L.n_cross_ft.assign(L.size(), Vec3::Zero());
-  L.half_overlap.assign(L.size(), 0.0);
-  // A pair that carries history was touching; it must be released if it is apart next step.
-  L.touching.resize(L.size());
-  for (std::size_t k = 0; k < L.size(); ++k) L.touching[k] = !L.shear[k].isZero(0.0);
-  L.incident_start.assign(n + 1, 0);
-  for (std::size_t k = 0; k < L.size(); ++k) ++L.incident_start[L.i[k] + 1], ++L.incident_start[L.j[k] + 1];
-  for (std::size_t p = 0; p < n; ++p) L.incident_start[p + 1] += L.incident_start[p];
-  L.incident.resize(L.incident_start[n]);
-  std::vector<std::int32_t> fill(L.incident_start.begin(), L.incident_start.end() - 1);
-  for (std::size_t k = 0; k < L.size(); ++k) {
-    L.incident[fill[L.i[k]]++] = std::uint32_t(k << 1);
-    L.incident[fill[L.j[k]]++] = std::uint32_t((k << 1) | 1u);
+  ContactList& C = s.contacts;
+  C.start.assign(n + 1, 0);
+  for (std::size_t k = 0; k < P.size(); ++k) ++C.start[P.i[k] + 1], ++C.start[P.j[k] + 1];
+  for (std::size_t p = 0; p < n; ++p) C.start[p + 1] += C.start[p];
+  const std::size_t entries = std::size_t(C.start[n]);
+  C.partner.resize(entries), C.mirror.resize(entries), C.flags.resize(entries);
+  C.contact.assign(entries, ContactList::Contact{});
+  std::vector<std::int32_t> fill(C.start.begin(), C.start.end() - 1);
+  for (std::size_t k = 0; k < P.size(); ++k) {
+    const std::uint8_t f = ContactList::image_flags(P.image_x[k], P.image_y[k]) |
+                           (P.shear[k].isZero(0.0) ? 0 : ContactList::kTouching);
+    const std::int32_t a = fill[P.i[k]]++, b = fill[P.j[k]]++;
+    C.partner[a] = P.j[k], C.mirror[a] = b, C.flags[a] = f, C.contact[a].shear_m = P.shear[k];
+    C.partner[b] = P.i[k], C.mirror[b] = a, C.flags[b] = f | ContactList::kSecond, C.contact[b].shear_m = -P.shear[k];
   }
   WallPairList& W = s.wall_pairs;
   W.force.assign(W.size(), Vec3::Zero());
-  W.torque.assign(W.size(), Vec3::Zero());
   W.touching.resize(W.size());
   for (std::size_t k = 0; k < W.size(); ++k) W.touching[k] = !W.shear[k].isZero(0.0);
   W.start.assign(n + 1, 0);
@@ -144,8 +154,22 @@ void index_contact_lists(State& s) {
   for (std::size_t p = 0; p < n; ++p) W.start[p + 1] += W.start[p];
 }
 
+PairRecords grain_pairs(const State& s) {
+  const ContactList& C = s.contacts;
+  PairRecords P;
+  for (std::size_t p = 0; p + 1 < C.start.size(); ++p)
+    for (std::int32_t e = C.start[p]; e < C.start[p + 1]; ++e) {
+      if (C.flags[e] & ContactList::kSecond) continue;
+      P.i.push_back(Index(p)), P.j.push_back(C.partner[e]);
+      P.image_x.push_back(std::int8_t(ContactList::image_x(C.flags[e])));
+      P.image_y.push_back(std::int8_t(ContactList::image_y(C.flags[e])));
+      P.shear.push_back(C.contact[e].shear_m);
+    }
+  return P;
+}
+
 bool needs_rebuild(const Model& model, const State& s, double max_displacement2_m2) {
-  if (s.pairs.incident_start.size() != s.size() + 1) return true;
+  if (s.contacts.start.size() != s.size() + 1) return true;
   const double d = std::sqrt(max_displacement2_m2);
   return 2.0 * d > model.skin_m || d + max_wall_travel(model, s.t_at_build_s, s.t_s) > model.skin_m;
 }
@@ -168,7 +192,7 @@ void rebuild_neighbors(const Model& model, State& s) {
   for (GrainId id : s.id) max_id = std::max(max_id, id);
   HistoryIndex pair_hist, wall_hist;
   {
-    const PairList& L = s.pairs;
+    const PairRecords L = grain_pairs(s);
     pair_hist.build(max_id, L.size(), [&](std::size_t k, std::uint32_t& owner, std::uint32_t& other, Vec3& sh) {
       if (L.shear[k].isZero(0.0)) return false;
       GrainId a = s.id[L.i[k]], b = s.id[L.j[k]];
@@ -221,15 +245,10 @@ void rebuild_neighbors(const Model& model, State& s) {
   //    joined in order, so the list is the same whatever the thread count.
   const double skin = model.skin_m;
   const int nthreads = omp_get_max_threads();
-  struct Part {
-    std::vector<Index> i, j;
-    std::vector<std::int8_t> ix, iy;
-    std::vector<Vec3> shear;
-  };
-  std::vector<Part> parts(nthreads);
+  std::vector<PairRecords> parts(nthreads);
 #pragma omp parallel num_threads(nthreads)
   {
-    Part& part = parts[omp_get_thread_num()];
+    PairRecords& part = parts[omp_get_thread_num()];
 #pragma omp for schedule(static)
     for (std::size_t pi = 0; pi < n; ++pi) {
       const Index i = Index(pi);
@@ -260,20 +279,19 @@ void rebuild_neighbors(const Model& model, State& s) {
               if (pair_hist.find(std::min(a, b), std::max(a, b), sh) && a > b) sh = -sh;
               part.i.push_back(i);
               part.j.push_back(Index(jj));
-              part.ix.push_back(std::int8_t(img[0]));
-              part.iy.push_back(std::int8_t(img[1]));
+              part.image_x.push_back(std::int8_t(img[0]));
+              part.image_y.push_back(std::int8_t(img[1]));
               part.shear.push_back(sh);
             }
           }
     }
   }
-  PairList& L = s.pairs;
-  L.i.clear(), L.j.clear(), L.image_x.clear(), L.image_y.clear(), L.shear.clear();
+  PairRecords L;
   for (auto& part : parts) {
     L.i.insert(L.i.end(), part.i.begin(), part.i.end());
     L.j.insert(L.j.end(), part.j.begin(), part.j.end());
-    L.image_x.insert(L.image_x.end(), part.ix.begin(), part.ix.end());
-    L.image_y.insert(L.image_y.end(), part.iy.begin(), part.iy.end());
+    L.image_x.insert(L.image_x.end(), part.image_x.begin(), part.image_x.end());
+    L.image_y.insert(L.image_y.end(), part.image_y.begin(), part.image_y.end());
     L.shear.insert(L.shear.end(), part.shear.begin(), part.shear.end());
   }
   // 6. Grain-wall pairs within the skin.
@@ -293,7 +311,7 @@ void rebuild_neighbors(const Model& model, State& s) {
       WL.shear.push_back(sh);
     }
   }
-  index_contact_lists(s);
+  index_contact_lists(s, L);
 
   s.x_at_build_m = s.x_m;
   s.t_at_build_s = s.t_s;

@@ -15,9 +15,30 @@ bool needs_rebuild(const Model& model, const State& state, double max_displaceme
 // Wraps periodic positions, drops grains past the outlet, re-sorts and rebuilds both lists.
 void rebuild_neighbors(const Model& model, State& state);
 
-// Derives the per-particle indexes of both lists from their pair entries (after a rebuild, or
-// after a checkpoint restored the entries) and sizes the per-step outputs.
-void index_contact_lists(State& state);
+// Lists the grain pairs under each grain (state.contacts) and indexes the grain-wall pairs by
+// grain, after a rebuild or when a checkpoint restores them. A spring that is not zero marks a
+// touching contact, which is released when next found apart.
+void index_contact_lists(State& state, const PairRecords& pairs);
+
+// The grain pairs listed once, in pair order (what index_contact_lists was given, springs as
+// they are now): for a checkpoint, and for the history a rebuild carries over.
+PairRecords grain_pairs(const State& state);
+
+// The periodic shifts that an entry's flags stand for. The shift is added to the pair's j,
+// whichever side evaluates, so the separation one grain sees is the exact negative of the
+// one its partner sees (a - b == -(b - a) in floating point).
+struct ImageShifts {
+  explicit ImageShifts(const Model& model);
+  // The centre of this grain minus its partner's, in the image the entry names.
+  Vec3 separation(const Vec3& x_self, const Vec3& x_partner, std::uint8_t flags) const {
+    const double* t = shift_[flags & ContactList::kShiftBits];
+    return Vec3((x_self.x() + t[0]) - (x_partner.x() + t[2]), (x_self.y() + t[1]) - (x_partner.y() + t[3]),
+                x_self.z() - x_partner.z());
+  }
+
+ private:
+  double shift_[ContactList::kShiftBits + 1][4];  // {x, y} added to this grain, {x, y} to the partner
+};
 
 // The box of wall w at time t (moving walls translated).
 inline void wall_box_at(const Wall& w, double t_s, Vec3& lo, Vec3& hi) {

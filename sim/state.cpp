@@ -13,8 +13,9 @@ State make_state(const Model& model, const std::vector<Vec3>& x_m, const std::ve
   s.r_m = r_m;
   s.v_m_s.assign(n, Vec3::Zero());
   s.w_rad_s.assign(n, Vec3::Zero());
-  s.f_n.assign(n, Vec3::Zero());
-  s.torque_nm.assign(n, Vec3::Zero());
+  // Until initialize() evaluates the forces, the integrator's state is the state itself.
+  s.v_half_m_s = s.v_m_s, s.w_half_rad_s = s.w_rad_s, s.x_next_m = s.x_m;
+  s.v_half_out_m_s.resize(n), s.w_half_out_rad_s.resize(n);
   s.inv_mass_kg.resize(n);
   s.inv_inertia_kg_m2.resize(n);
   s.id.resize(n);

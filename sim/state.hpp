@@ -8,20 +8,46 @@
 
 namespace flume {
 
-// Grain-grain candidate pairs within the skin, built by the neighbour search (neighbors.cpp).
-struct PairList {
-  std::vector<Index> i, j;                 // current indices, i < j
+// Grain pairs within the skin, each listed once (i < j in the current order) with its
+// tangential spring as i sees it: what the neighbour search finds and a checkpoint stores.
+struct PairRecords {
+  std::vector<Index> i, j;
   std::vector<std::int8_t> image_x, image_y;  // periodic image of j seen from i (-1, 0, 1)
-  std::vector<Vec3> shear;                 // tangential spring of i relative to j [m]
-  std::vector<Vec3> force;                 // on i, this step [N] (j gets the opposite)
-  std::vector<Vec3> n_cross_ft;            // n x F_t [N]: torque on each = -(r - half_overlap) * this
-  std::vector<double> half_overlap;        // [m], 0 when apart
-  // 1 while in contact. Most candidates never touch: their outputs stay zero and are skipped.
-  std::vector<std::uint8_t> touching;
-  // Per particle, the pairs it takes part in: entry = (k << 1) | (1 if the particle is j).
-  std::vector<std::int32_t> incident_start;  // (n + 1)
-  std::vector<std::uint32_t> incident;
+  std::vector<Vec3> shear;                    // tangential spring of i relative to j [m]
   std::size_t size() const { return i.size(); }
+};
+
+// The same pairs listed under each grain (CSR), so that one pass per grain sums its contacts
+// and integrates it without a second pass to gather pair forces. A pair appears under both
+// grains, in pair order; each copy holds the spring as its grain sees it. Either grain can
+// evaluate the pair, with mirrored arithmetic (the periodic shift is always applied to the
+// pair's j), so the copies stay exact negatives of each other and Newton's third law holds to
+// the bit, whoever evaluates.
+struct ContactList {
+  // flags: bits 0-1 the pair's image_x + 1, bits 2-3 image_y + 1, then these:
+  static constexpr std::uint8_t kSecond = 0x10;    // this grain is the pair's j
+  static constexpr std::uint8_t kTouching = 0x20;  // in contact at the last evaluation
+  static constexpr std::uint8_t kShiftBits = 0x1f;  // what the separation depends on
+
+  // What an entry carries while touching, together: the pass reads and writes it as one.
+  struct Contact {
+    Vec3 shear_m = Vec3::Zero();   // tangential spring of this grain relative to the partner
+    Vec3 force_n = Vec3::Zero();   // on this grain at the last evaluation; zero while apart
+    // (R - overlap/2) n x F_t [N m], written by the pair's i into a j entry that it evaluated
+    // for both (see step.cpp); the torque on this grain is minus it
+    Vec3 lever_torque_nm = Vec3::Zero();
+  };
+
+  std::vector<std::int32_t> start;  // (n + 1): grain p's entries are [start[p], start[p + 1])
+  std::vector<Index> partner;
+  std::vector<std::int32_t> mirror;  // the same pair's entry under the partner
+  std::vector<std::uint8_t> flags;
+  std::vector<Contact> contact;
+  std::size_t size() const { return partner.size(); }
+
+  static std::uint8_t image_flags(int image_x, int image_y) { return std::uint8_t((image_x + 1) | ((image_y + 1) << 2)); }
+  static int image_x(std::uint8_t f) { return (f & 3) - 1; }
+  static int image_y(std::uint8_t f) { return ((f >> 2) & 3) - 1; }
 };
 
 // Grain-wall candidates, grouped by particle (start is a CSR offset per particle).
@@ -29,8 +55,7 @@ struct WallPairList {
   std::vector<Index> p;
   std::vector<std::int16_t> wall;
   std::vector<Vec3> shear;       // tangential spring of the grain relative to the wall [m]
-  std::vector<Vec3> force;       // on the grain, this step [N]
-  std::vector<Vec3> torque;      // on the grain, this step [N m]
+  std::vector<Vec3> force;       // on the grain at the last evaluation [N]
   std::vector<std::uint8_t> touching;
   std::vector<std::int32_t> start;  // (n + 1)
   std::size_t size() const { return p.size(); }
@@ -48,12 +73,19 @@ struct State {
   double t_s = 0;         // time since release (negative while settling)
 
   // Grains, (n) each. Positions are wrapped into the periodic box at each neighbour rebuild.
-  std::vector<Vec3> x_m, v_m_s, w_rad_s;  // position, velocity, angular velocity
-  std::vector<Vec3> f_n, torque_nm;       // total force (gravity included) and torque
+  // Position, velocity and angular velocity at t_s: what observers read.
+  std::vector<Vec3> x_m, v_m_s, w_rad_s;
   std::vector<double> r_m, inv_mass_kg, inv_inertia_kg_m2;
   std::vector<GrainId> id;
+  // The integrator's own state, one step ahead (velocity Verlet): the velocities half kicked to
+  // t + dt/2 and the positions drifted to t + dt, with the largest squared displacement of those
+  // positions since the last neighbour build. The next step starts from them.
+  std::vector<Vec3> v_half_m_s, w_half_rad_s, x_next_m;
+  double next_moved2_m2 = 0;
+  // Scratch for the next half-step velocities (the pass reads one pair of arrays, writes these).
+  std::vector<Vec3> v_half_out_m_s, w_half_out_rad_s;
 
-  PairList pairs;
+  ContactList contacts;
   WallPairList wall_pairs;
   WallLoads loads;
 

@@ -11,103 +11,184 @@
 namespace flume {
 namespace {
 
-// Grain-grain contacts over the candidate list: independent per pair, so no races.
-void pair_forces(const Model& model, State& s) {
-  PairList& L = s.pairs;
-  const double dt = model.dt_s;
-  const ContactLaw& law = model.grain_grain;
-  const Vec3 box(model.periodic.x_len_m, model.periodic.y_len_m, 0.0);
-  const std::int64_t np = std::int64_t(L.size());
-#pragma omp parallel for schedule(static)
-  for (std::int64_t k = 0; k < np; ++k) {
-    const Index i = L.i[k], j = L.j[k];
-    Vec3 xj = s.x_m[j];
-    xj.x() += L.image_x[k] * box.x();
-    xj.y() += L.image_y[k] * box.y();
-    const Vec3 d = s.x_m[i] - xj;
-    const double ri = s.r_m[i], rj = s.r_m[j];
-    const double reach = ri + rj;
-    const double dist2 = d.squaredNorm();
-    if (dist2 >= reach * reach) {  // apart: no force, and the spring is released
-      if (L.touching[k]) {
-        L.touching[k] = 0;
-        L.shear[k].setZero();
-        L.force[k].setZero();
-        L.n_cross_ft[k].setZero();
-        L.half_overlap[k] = 0;
-      }
-      continue;
-    }
-    L.touching[k] = 1;
-    const double dist = std::sqrt(dist2);
-    const Vec3 n = d / dist;
-    const double overlap = reach - dist, h = 0.5 * overlap;
-    const Vec3 v_rel = s.v_m_s[i] - s.v_m_s[j] - ((ri - h) * s.w_rad_s[i] + (rj - h) * s.w_rad_s[j]).cross(n);
-    const double m_eff = 1.0 / (s.inv_mass_kg[i] + s.inv_mass_kg[j]);
-    Vec3 ft;
-    L.force[k] = contact_force(law, n, overlap, v_rel, m_eff, dt, L.shear[k], ft);
-    L.n_cross_ft[k] = n.cross(ft);
-    L.half_overlap[k] = h;
-  }
-}
+// The step's one pass over the grains. Each grain sums its grain contacts and its wall contacts
+// in list order, adds gravity, then finishes velocity Verlet: the second half kick to t
+// (first_kick_s: half a step, or 0 when initialising), the first half kick of the next step and
+// its drift. It reads the positions and half-step velocities of every grain and writes its own
+// outputs, and the entries of pairs that it evaluates for both grains.
+//
+// Who evaluates a pair: each thread takes a contiguous range of grains, in order. A pair whose
+// two grains are in the same range is evaluated once, by its i (the lower index, visited
+// first), which writes the j entry too; a pair across two ranges is evaluated by both grains,
+// each for itself. Both ways give the same bits (mirrored arithmetic, see ContactList), so the
+// result does not depend on the thread count.
+//
+// Everything is held as plain pointers and values, copied into each thread, so that the loops
+// keep them in registers: the flag writes are byte stores, which may alias anything the
+// compiler would otherwise have to reload through State at every entry.
+struct Pass {
+  struct WallNow {  // a wall where it is at this step (the gate moves)
+    Vec3 lo, hi, v;
+    bool active;
+  };
 
-void wall_forces(const Model& model, State& s) {
-  WallPairList& L = s.wall_pairs;
-  const double dt = model.dt_s, t = s.t_s;
-  const ContactLaw& law = model.grain_wall;
-  const std::int64_t np = std::int64_t(L.size());
-#pragma omp parallel for schedule(static)
-  for (std::int64_t k = 0; k < np; ++k) {
-    const Wall& w = model.walls[L.wall[k]];
-    const Index p = L.p[k];
-    Vec3 lo, hi, n;
-    double overlap;
-    wall_box_at(w, t, lo, hi);
-    if (!w.active(t) || !sphere_box_contact(s.x_m[p], s.r_m[p], lo, hi, n, overlap)) {
-      if (L.touching[k]) {
-        L.touching[k] = 0;
-        L.shear[k].setZero();
-        L.force[k].setZero();
-        L.torque[k].setZero();
-      }
-      continue;
-    }
-    L.touching[k] = 1;
-    const double lever = s.r_m[p] - 0.5 * overlap;
-    const Vec3 v_rel = s.v_m_s[p] - w.velocity_at(t) - lever * s.w_rad_s[p].cross(n);
-    Vec3 ft;
-    L.force[k] = contact_force(law, n, overlap, v_rel, s.mass_kg(p), dt, L.shear[k], ft);
-    L.torque[k] = -lever * n.cross(ft);
-  }
-}
+  double dt, first_kick_s, release_m_s;
+  bool release, built;
+  Vec3 gravity;
+  ContactLaw gg, gw;
+  ImageShifts shifts;
+  const std::int32_t *start, *mirror;
+  const Index* partner;
+  std::uint8_t* flags;
+  ContactList::Contact* contact;
+  const std::int32_t* wall_start;
+  const std::int16_t* wall_of;
+  std::uint8_t* wall_touching;
+  Vec3 *wall_shear, *wall_force;
+  const WallNow* walls;
+  const Vec3 *x, *vh, *wh, *x_build;
+  const double *r, *inv_m, *inv_i;
+  Vec3 *v_out, *w_out, *vh_out, *wh_out, *x_out;
 
-// Sums each grain's contacts in a fixed order, adds gravity, and kicks by h (half a step, or 0).
-void gather_and_kick(State& s, const Vec3& gravity_m_s2, double h) {
-  const PairList& L = s.pairs;
-  const WallPairList& W = s.wall_pairs;
+  // Grain p's contacts with grains; [begin, end) is this thread's range.
+  void grain_contacts(std::int64_t p, std::int64_t begin, std::int64_t end, Vec3& f, Vec3& tq) const {
+    const Vec3 xp = x[p], vp = vh[p], wp = wh[p];
+    const double rp = r[p];
+    const std::int32_t e_end = start[p + 1];
+    for (std::int32_t e = start[p]; e < e_end; ++e) {
+      const Index q = partner[e];
+      const std::uint8_t fl = flags[e];
+      const bool second = fl & ContactList::kSecond;
+      if (second && q >= begin) {  // evaluated by q, earlier in this range
+        if (fl & ContactList::kTouching) {
+          f += contact[e].force_n;
+          tq -= contact[e].lever_torque_nm;
+        }
+        continue;
+      }
+      const bool for_both = !second && q < end;  // q comes later in this range
+      const Vec3 d = shifts.separation(xp, x[q], fl);
+      const double reach = rp + r[q];
+      const double dist2 = d.squaredNorm();
+      if (dist2 >= reach * reach) {  // apart: no force, and the spring is released
+        if (fl & ContactList::kTouching) {
+          flags[e] = fl & ~ContactList::kTouching;
+          contact[e].shear_m.setZero();
+          contact[e].force_n.setZero();
+          if (for_both) {
+            const std::int32_t m = mirror[e];
+            flags[m] &= ~ContactList::kTouching;
+            contact[m].shear_m.setZero();
+            contact[m].force_n.setZero();
+          }
+        }
+        continue;
+      }
+      flags[e] = fl | ContactList::kTouching;
+      const double dist = std::sqrt(dist2);
+      const Vec3 nrm = d / dist;
+      const double overlap = reach - dist, half = 0.5 * overlap;
+      const Vec3 v_rel = vp - vh[q] - ((rp - half) * wp + (r[q] - half) * wh[q]).cross(nrm);
+      const double m_eff = 1.0 / (inv_m[p] + inv_m[q]);
+      Vec3 ft;
+      ContactList::Contact& c = contact[e];
+      const Vec3 fc = contact_force(gg, nrm, overlap, v_rel, m_eff, dt, c.shear_m, ft);
+      const Vec3 n_cross_ft = nrm.cross(ft);  // the same from both sides: (-n) x (-F_t)
+      c.force_n = fc;
+      f += fc;
+      tq -= (rp - half) * n_cross_ft;
+      if (for_both) {
+        const std::int32_t m = mirror[e];
+        flags[m] |= ContactList::kTouching;
+        contact[m].shear_m = -c.shear_m;
+        contact[m].force_n = -fc;
+        contact[m].lever_torque_nm = (r[q] - half) * n_cross_ft;
+      }
+    }
+  }
+
+  // Grain p's contacts with walls.
+  void wall_contacts(std::int64_t p, Vec3& f, Vec3& tq) const {
+    const Vec3 xp = x[p];
+    const double rp = r[p];
+    const std::int32_t k_end = wall_start[p + 1];
+    for (std::int32_t k = wall_start[p]; k < k_end; ++k) {
+      const WallNow& w = walls[wall_of[k]];
+      Vec3 nrm;
+      double overlap;
+      if (!w.active || !sphere_box_contact(xp, rp, w.lo, w.hi, nrm, overlap)) {
+        if (wall_touching[k]) {
+          wall_touching[k] = 0;
+          wall_shear[k].setZero();
+          wall_force[k].setZero();
+        }
+        continue;
+      }
+      wall_touching[k] = 1;
+      const double lever = rp - 0.5 * overlap;
+      const Vec3 v_rel = vh[p] - w.v - lever * wh[p].cross(nrm);
+      Vec3 ft;
+      const Vec3 fc = contact_force(gw, nrm, overlap, v_rel, 1.0 / inv_m[p], dt, wall_shear[k], ft);
+      wall_force[k] = fc;
+      f += fc;
+      tq += -lever * nrm.cross(ft);
+    }
+  }
+
+  // Kicks grain p to t and on to t + dt/2, drifts it to t + dt; returns how far (squared) it
+  // will then be from where the lists were built.
+  double integrate(std::int64_t p, const Vec3& f, const Vec3& tq) const {
+    const double h = 0.5 * dt;
+    Vec3 v = vh[p] + first_kick_s * inv_m[p] * f;
+    const Vec3 w = wh[p] + first_kick_s * inv_i[p] * tq;
+    if (release) v.x() += release_m_s;
+    v_out[p] = v;
+    w_out[p] = w;
+    const Vec3 v_next = v + h * inv_m[p] * f;
+    vh_out[p] = v_next;
+    wh_out[p] = w + h * inv_i[p] * tq;
+    x_out[p] = x[p] + dt * v_next;
+    return built ? (x_out[p] - x_build[p]).squaredNorm() : 0.0;
+  }
+};
+
+void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, bool release) {
+  std::vector<Pass::WallNow> walls(model.walls.size());
+  for (std::size_t k = 0; k < walls.size(); ++k) {
+    const Wall& w = model.walls[k];
+    wall_box_at(w, s.t_s, walls[k].lo, walls[k].hi);
+    walls[k].v = w.velocity_at(s.t_s);
+    walls[k].active = w.active(s.t_s);
+  }
+  ContactList& C = s.contacts;
+  WallPairList& W = s.wall_pairs;
+  const bool built = s.x_at_build_m.size() == s.size();
+  const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release, built,
+                    model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
+                    C.start.data(), C.mirror.data(), C.partner.data(), C.flags.data(), C.contact.data(),
+                    W.start.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
+                    walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(),
+                    s.x_at_build_m.data(), s.r_m.data(), s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
+                    s.v_m_s.data(), s.w_rad_s.data(), s.v_half_out_m_s.data(), s.w_half_out_rad_s.data(),
+                    s.x_next_m.data()};
   const std::int64_t n = std::int64_t(s.size());
-#pragma omp parallel for schedule(static)
-  for (std::int64_t p = 0; p < n; ++p) {
-    Vec3 f = gravity_m_s2 / s.inv_mass_kg[p];
-    Vec3 tq = Vec3::Zero();
-    const double r = s.r_m[p];
-    for (std::int32_t e = L.incident_start[p]; e < L.incident_start[p + 1]; ++e) {
-      const std::uint32_t k = L.incident[e] >> 1;
-      if (!L.touching[k]) continue;
-      if (L.incident[e] & 1u) f -= L.force[k];
-      else f += L.force[k];
-      tq -= (r - L.half_overlap[k]) * L.n_cross_ft[k];
+  double moved2 = built ? 0.0 : std::numeric_limits<double>::infinity();
+#pragma omp parallel reduction(max : moved2)
+  {
+    const Pass pass = shared;
+    const int threads = omp_get_num_threads(), thread = omp_get_thread_num();
+    const std::int64_t begin = n * thread / threads, end = n * (thread + 1) / threads;
+    for (std::int64_t p = begin; p < end; ++p) {
+      Vec3 f = pass.gravity / pass.inv_m[p];
+      Vec3 tq = Vec3::Zero();
+      pass.grain_contacts(p, begin, end, f, tq);
+      pass.wall_contacts(p, f, tq);
+      moved2 = std::max(moved2, pass.integrate(p, f, tq));
     }
-    for (std::int32_t k = W.start[p]; k < W.start[p + 1]; ++k) {
-      if (!W.touching[k]) continue;
-      f += W.force[k];
-      tq += W.torque[k];
-    }
-    s.f_n[p] = f;
-    s.torque_nm[p] = tq;
-    s.v_m_s[p] += h * s.inv_mass_kg[p] * f;
-    s.w_rad_s[p] += h * s.inv_inertia_kg_m2[p] * tq;
   }
+  s.v_half_m_s.swap(s.v_half_out_m_s);
+  s.w_half_rad_s.swap(s.w_half_out_rad_s);
+  s.next_moved2_m2 = moved2;
 }
 
 void wall_loads(const Model& model, State& s) {
@@ -137,46 +218,26 @@ void timed(double* acc, F&& f) {
   *acc += omp_get_wtime() - t0;
 }
 
-void compute_forces(const Model& model, State& s, StageTimes* T) {
-  timed(T ? &T->pair_forces_s : nullptr, [&] { pair_forces(model, s); });
-  timed(T ? &T->wall_forces_s : nullptr, [&] { wall_forces(model, s); });
-}
-
 }  // namespace
 
 void initialize(const Model& model, State& s) {
   rebuild_neighbors(model, s);
-  compute_forces(model, s, nullptr);
-  gather_and_kick(s, model.gravity_m_s2, 0.0);  // sum the forces, no kick
+  s.v_half_m_s = s.v_m_s;  // the forces of the initial state see its own velocities
+  s.w_half_rad_s = s.w_rad_s;
+  evaluate_and_integrate(model, s, 0.0, false);  // no kick to t: the state is at t already
   wall_loads(model, s);
 }
 
 void step(const Model& model, State& s, StageTimes* T) {
-  const double dt = model.dt_s, h = 0.5 * dt;
-  const std::int64_t n = std::int64_t(s.size());
-  double moved2 = 0;  // largest squared displacement since the last neighbour build
-  const bool built = s.x_at_build_m.size() == s.size();
-  if (!built) moved2 = std::numeric_limits<double>::infinity();
-  timed(T ? &T->integrate_s : nullptr, [&] {
-#pragma omp parallel for schedule(static) reduction(max : moved2)
-    for (std::int64_t p = 0; p < n; ++p) {
-      s.v_m_s[p] += h * s.inv_mass_kg[p] * s.f_n[p];
-      s.w_rad_s[p] += h * s.inv_inertia_kg_m2[p] * s.torque_nm[p];
-      s.x_m[p] += dt * s.v_m_s[p];
-      if (built) moved2 = std::max(moved2, (s.x_m[p] - s.x_at_build_m[p]).squaredNorm());
-    }
-  });
+  s.x_m.swap(s.x_next_m);  // the drift the last pass made
   ++s.step;
   s.t_s = model.time_at(s.step);
   timed(T ? &T->neighbors_s : nullptr, [&] {
-    if (needs_rebuild(model, s, moved2)) rebuild_neighbors(model, s);
+    if (needs_rebuild(model, s, s.next_moved2_m2)) rebuild_neighbors(model, s);
   });
-  compute_forces(model, s, T);
-  timed(T ? &T->gather_s : nullptr, [&] { gather_and_kick(s, model.gravity_m_s2, h); });
+  const bool release = s.step == model.settle_steps && model.release_velocity_m_s != 0;
+  timed(T ? &T->contacts_s : nullptr, [&] { evaluate_and_integrate(model, s, 0.5 * model.dt_s, release); });
   timed(T ? &T->loads_s : nullptr, [&] { wall_loads(model, s); });
-  if (s.step == model.settle_steps && model.release_velocity_m_s != 0) {
-    for (auto& v : s.v_m_s) v.x() += model.release_velocity_m_s;
-  }
   if (T) ++T->steps;
 }
 

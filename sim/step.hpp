@@ -1,20 +1,24 @@
 #pragma once
-// One explicit step, in named stages: integrate (first half kick and drift) -> neighbours ->
-// grain contacts -> wall contacts -> gather and second half kick -> wall loads. This is
-// velocity Verlet as LIGGGHTS' nve/sphere does it, so the state after step() is synchronous
-// (positions and velocities at the same time).
+// One explicit step of velocity Verlet, as LIGGGHTS' nve/sphere does it: the positions move
+// by the drift the previous step prepared, the neighbour lists are rebuilt if a grain may have
+// moved too far, then one pass over the grains evaluates the contacts and integrates (second
+// half kick to t, first half kick and drift of the next step), and the wall loads are summed.
+// After step() x_m, v_m_s and w_rad_s are synchronous (positions and velocities at t_s).
 #include "sim/model.hpp"
 #include "sim/state.hpp"
 
 namespace flume {
 
 struct StageTimes {
-  double integrate_s = 0, neighbors_s = 0, pair_forces_s = 0, wall_forces_s = 0, gather_s = 0, loads_s = 0;
+  double neighbors_s = 0;  // the rebuild check, and the rebuilds
+  double contacts_s = 0;   // the pass: grain and wall contacts, and the integration
+  double loads_s = 0;      // the wall loads
   std::int64_t steps = 0;
-  double total_s() const { return integrate_s + neighbors_s + pair_forces_s + wall_forces_s + gather_s + loads_s; }
+  double total_s() const { return neighbors_s + contacts_s + loads_s; }
 };
 
 // Builds the lists and evaluates the forces of the initial state, so the first step can kick.
+// Call it again after changing positions, velocities or the model's laws from outside.
 void initialize(const Model& model, State& state);
 
 // Advances the state by model.dt_s. Applies the model's release (block velocity) when the step

@@ -2,6 +2,9 @@
 // the measured restitution must match e within 1 %, the contact duration the analytic value
 // within 2 %, for grain-grain and grain-wall impacts.
 #include <catch2/catch.hpp>
+#include <omp.h>
+
+#include "sim/fill.hpp"
 
 #include "support.hpp"
 
@@ -21,7 +24,7 @@ Impact run_impact(const Model& m, State& s, Index a, int b_or_wall, double v_in)
   bool touched = false;
   for (int it = 0; it < 200000; ++it) {
     step(m, s);
-    const bool touching = !s.pairs.force.empty() && s.pairs.force[0].squaredNorm() > 0
+    const bool touching = !s.contacts.contact.empty() && s.contacts.contact[0].force_n.squaredNorm() > 0
                               ? true
                               : (!s.wall_pairs.force.empty() && s.wall_pairs.force[0].squaredNorm() > 0);
     if (touching) touched = true, ++touching_steps;
@@ -117,4 +120,67 @@ TEST_CASE("single impacts match LIGGGHTS 3.8 with its own gamma and time step", 
     INFO("flume-twin " << e << ", LIGGGHTS 0.539097");
     CHECK(e == Approx(0.539097).epsilon(1e-5));
   }
+}
+
+// A pair is listed under both grains. Within one thread's range of grains it is evaluated once,
+// by its i, which writes the j copy; across two ranges each grain evaluates it for itself
+// (sim/step.cpp). Both must give the same bits: the copies stay exact negatives, and the run
+// does not depend on where the ranges split. A damped, frictional heap of 400 grains of two
+// sizes, periodic in x and y, settling on a floor, so that springs build up and pairs cross
+// the periodic boundary and the thread boundary.
+TEST_CASE("each pair's two copies stay exact negatives, whichever grain evaluates them", "[contact][determinism]") {
+  const double L = 0.06;
+  Model m = bare_model(1e5, 0.5, 0.5, 0.004, 0.006, 20);
+  m.periodic = {true, true, 0.0, L, 0.0, L};
+  m.gravity_m_s2 = Vec3(2.0, 0.0, -9.81);
+  m.walls.push_back(box_wall("floor", WallRole::Base, Vec3(-1, -1, -1), Vec3(1, 1, 0)));
+  Rng rng(7);
+  std::vector<Vec3> x, v;
+  std::vector<double> rad;
+  for (int k = 0; k < 400; ++k) {
+    const int a = k % 5, b = (k / 5) % 5, c = k / 25;
+    x.push_back(Vec3((a + 0.5) * L / 5, (b + 0.5) * L / 5, 0.007 + 0.0125 * c) +
+                0.002 * Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5));
+    v.push_back(0.3 * Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5));
+    rad.push_back(k % 2 ? 0.006 : 0.004);
+  }
+  const int before = omp_get_max_threads();
+  auto run = [&](int threads, bool check_copies) {
+    omp_set_num_threads(threads);
+    State s = state_of(m, x, rad, v);
+    initialize(m, s);
+    std::int64_t within = 0, across = 0, periodic = 0, mismatches = 0, sliding_springs = 0;
+    for (int k = 1; k <= 6000; ++k) {
+      step(m, s);
+      if (!check_copies || k % 200 != 0) continue;
+      const ContactList& C = s.contacts;
+      const std::size_t half = s.size() / 2;  // where two threads split the grains
+      for (std::size_t p = 0; p < s.size(); ++p)
+        for (std::int32_t e = C.start[p]; e < C.start[p + 1]; ++e) {
+          const std::int32_t mi = C.mirror[e];
+          const bool touching = C.flags[e] & ContactList::kTouching;
+          if (touching != bool(C.flags[mi] & ContactList::kTouching) ||
+              C.contact[e].force_n != -C.contact[mi].force_n || C.contact[e].shear_m != -C.contact[mi].shear_m)
+            ++mismatches;
+          if (!touching || (C.flags[e] & ContactList::kSecond)) continue;
+          ((p < half) == (std::size_t(C.partner[e]) < half) ? within : across) += 1;
+          periodic += (C.flags[e] & ContactList::kShiftBits) != ContactList::image_flags(0, 0);
+          sliding_springs += !C.contact[e].shear_m.isZero(0.0);
+        }
+    }
+    omp_set_num_threads(before);
+    INFO(threads << " threads: touching pairs seen within a range " << within << ", across " << across
+                 << ", through the periodic boundary " << periodic << ", with a spring " << sliding_springs);
+    if (check_copies) {
+      CHECK(mismatches == 0);
+      CHECK(within > 100);
+      CHECK(across > 10);
+      CHECK(periodic > 10);
+      CHECK(sliding_springs > 100);
+    }
+    return state_hash(s);
+  };
+  const std::uint64_t two = run(2, true);
+  CHECK(run(1, false) == two);
+  CHECK(run(3, false) == two);
 }

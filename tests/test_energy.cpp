@@ -45,7 +45,8 @@ GasRun run_gas(double steps_per_contact) {
     step(m, s);
     if (k % 1000 == 0) {
       worst = std::max(worst, std::abs(energy(m, s).total_j() - e0) / e0);
-      for (const auto& f : s.pairs.force) contacts += f.squaredNorm() > 0;
+      for (std::size_t e = 0; e < s.contacts.size(); ++e)  // each pair once
+        contacts += !(s.contacts.flags[e] & ContactList::kSecond) && s.contacts.contact[e].force_n.squaredNorm() > 0;
     }
   }
   return {worst, contacts};

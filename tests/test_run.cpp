@@ -184,6 +184,20 @@ TEST_CASE("an interrupted run resumes to the same bits", "[run][resume]") {
     REQUIRE(run_text(small_scene(5), cut, 2, 30000) == kInterrupted);
     CHECK_THROWS_WITH(run_text(small_scene(6), cut, 2, -1, true), Catch::Contains("another scene"));
   }
+  SECTION("a damaged checkpoint is refused, not indexed out of bounds") {
+    REQUIRE(run_text(small_scene(5), cut, 2, 30000) == kInterrupted);
+    {
+      h5::File f = h5::File::open(checkpoint_path(cut), true);
+      const h5::Group pairs = f.root().open_group("pairs");
+      std::vector<std::int64_t> j = pairs.read_int64("j");
+      REQUIRE(!j.empty());
+      j.back() = 1 << 20;  // no such grain
+      pairs.remove("j");
+      pairs.write("j", j);
+    }
+    CHECK_THROWS_WITH(run_text(small_scene(5), cut, 2, -1, true),
+                      Catch::Contains("damaged checkpoint") && Catch::Contains("names no pair of grains"));
+  }
 }
 
 TEST_CASE("a run's camera frames, and a saved run re-rendered from its snapshots", "[run][camera]") {

@@ -14,6 +14,7 @@
 #include <regex>
 #include <sstream>
 
+#include "sim/diagnostics.hpp"
 #include "sim/fill.hpp"
 #include "sim/model.hpp"
 #include "sim/step.hpp"
@@ -29,6 +30,7 @@ namespace fs = std::filesystem;
 
 constexpr double kDiameter = 0.005, kDensity = 2650, kKn = 1e8, kFriction = 0.7, kIncline = 26.0;
 constexpr double kDt = 1e-7;  // about 1/29 of the grain-grain contact at kn = 1e8
+constexpr int kQuenches = 1000;  // of 10 steps each: the stiff bed settles in 1 ms (see make_bed)
 
 // The bench's contact law: kn 1e8, kt = 2/7 kn, e 0.5 through LIGGGHTS' textbook gamma (so both
 // codes get identical dashpots), mu 0.7.
@@ -53,7 +55,7 @@ struct Bed {
 
 // A bed of 5 mm grains on a base, periodic in x and y, about 7 grains deep: a loose jittered
 // lattice dropped and settled under vertical gravity with reduced stiffness (kn 1e5, fast),
-// then handed to the benchmark law (kn 1e8, 26 degree incline) at rest.
+// then quenched under the benchmark law (kn 1e8, 26 degree incline) and handed over at rest.
 Bed make_bed(int particles) {
   Bed bed;
   const double spacing = 1.03 * kDiameter;
@@ -95,9 +97,21 @@ Bed make_bed(int particles) {
   m.dt_s = kDt;
   m.gravity_m_s2 = 9.81 * Vec3(std::sin(th), 0, -std::cos(th));
   State& s = bed.state;
-  for (auto& v : s.v_m_s) v.setZero();
-  for (auto& w : s.w_rad_s) w.setZero();
-  for (auto& sh : s.pairs.shear) sh.setZero();
+  // The soft bed's overlaps are a thousand times too deep for kn 1e8: released as they are, the
+  // bed would jump apart and the timed steps would step a sparse gas. Quench it: step under the
+  // benchmark law and stop every grain every 10 steps (a tenth of a stiff contact's duration),
+  // so that the overlaps relax to the weight's without the grains gaining speed.
+  auto stop_grains = [&] {
+    for (auto& v : s.v_m_s) v.setZero();
+    for (auto& w : s.w_rad_s) w.setZero();
+  };
+  for (int q = 0; q < kQuenches; ++q) {
+    stop_grains();
+    initialize(m, s);
+    for (int k = 0; k < 10; ++k) step(m, s);
+  }
+  stop_grains();
+  for (auto& c : s.contacts.contact) c.shear_m.setZero();
   for (auto& sh : s.wall_pairs.shear) sh.setZero();
   s.step = 0;
   s.t_s = 0;
@@ -108,17 +122,19 @@ Bed make_bed(int particles) {
 
 std::size_t state_bytes(const State& s) {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
-  const PairList& L = s.pairs;
+  const ContactList& C = s.contacts;
   const WallPairList& W = s.wall_pairs;
-  return b(s.x_m) + b(s.v_m_s) + b(s.w_rad_s) + b(s.f_n) + b(s.torque_nm) + b(s.r_m) + b(s.inv_mass_kg) +
-         b(s.inv_inertia_kg_m2) + b(s.id) + b(s.x_at_build_m) + b(L.i) + b(L.j) + b(L.image_x) + b(L.image_y) +
-         b(L.shear) + b(L.force) + b(L.n_cross_ft) + b(L.half_overlap) + b(L.touching) + b(L.incident_start) + b(L.incident) +
-         b(W.p) + b(W.wall) + b(W.shear) + b(W.force) + b(W.torque) + b(W.touching) + b(W.start);
+  return b(s.x_m) + b(s.v_m_s) + b(s.w_rad_s) + b(s.r_m) + b(s.inv_mass_kg) + b(s.inv_inertia_kg_m2) + b(s.id) +
+         b(s.v_half_m_s) + b(s.w_half_rad_s) + b(s.x_next_m) + b(s.v_half_out_m_s) + b(s.w_half_out_rad_s) +
+         b(s.x_at_build_m) + b(C.start) + b(C.partner) + b(C.mirror) + b(C.flags) + b(C.contact) + b(W.p) + b(W.wall) +
+         b(W.shear) + b(W.force) + b(W.touching) + b(W.start);
 }
 
 struct EngineRun {
   double seconds;
   StageTimes stages;
+  std::uint64_t hash;  // of the final state: an optimisation that changes no physics keeps it
+  double candidates_per_grain, touching_per_grain;  // grain pairs in the list, and in contact, at the end
 };
 
 EngineRun time_engine(const Bed& bed, int steps) {
@@ -126,7 +142,12 @@ EngineRun time_engine(const Bed& bed, int steps) {
   StageTimes T;
   const double t0 = omp_get_wtime();
   for (int k = 0; k < steps; ++k) step(bed.model, s, &T);
-  return {omp_get_wtime() - t0, T};
+  const double seconds = omp_get_wtime() - t0;
+  const ContactList& C = s.contacts;
+  std::size_t touching = 0;
+  for (std::uint8_t f : C.flags) touching += (f & ContactList::kTouching) != 0;
+  const double n = double(s.size());
+  return {seconds, T, state_hash(s), 0.5 * double(C.size()) / n, 0.5 * double(touching) / n};
 }
 
 std::string fill_template(std::string text, const std::vector<std::pair<std::string, std::string>>& values) {
@@ -204,8 +225,10 @@ int bench_dem(const BenchDemOptions& opt) {
   fs::create_directories(dir);
   std::vector<double> ours, theirs;
   StageTimes stages;
+  EngineRun last{};
   for (int r = 0; r < opt.repeats; ++r) {
     EngineRun e = time_engine(bed, opt.steps);
+    last = e;
     ours.push_back(ps / e.seconds);
     if (r == 0 || e.seconds <= stages.total_s()) stages = e.stages;
     if (opt.liggghts) theirs.push_back(ps / time_liggghts(bed, opt.steps, threads, dir));
@@ -221,11 +244,11 @@ int bench_dem(const BenchDemOptions& opt) {
     std::printf(
         "{\"engine_particle_steps_per_s\": %.6g, \"liggghts_particle_steps_per_s\": %.6g, \"ratio\": %.4g, "
         "\"threads\": %d, \"particles\": %zu, \"steps\": %d, \"repeats\": %d, \"bytes_per_particle\": %.0f, "
-        "\"stage_fraction\": {\"integrate\": %.3f, \"neighbors\": %.3f, \"pair_forces\": %.3f, "
-        "\"wall_forces\": %.3f, \"gather\": %.3f, \"loads\": %.3f}}\n",
+        "\"stage_fraction\": {\"neighbors\": %.3f, \"contacts\": %.3f, \"loads\": %.3f}, "
+        "\"candidate_pairs_per_grain\": %.3f, \"touching_pairs_per_grain\": %.3f, \"state_hash\": \"%016llx\"}\n",
         engine, lig, lig > 0 ? engine / lig : 0.0, threads, bed.state.size(), opt.steps, opt.repeats, bytes,
-        stages.integrate_s / tot, stages.neighbors_s / tot, stages.pair_forces_s / tot, stages.wall_forces_s / tot,
-        stages.gather_s / tot, stages.loads_s / tot);
+        stages.neighbors_s / tot, stages.contacts_s / tot, stages.loads_s / tot, last.candidates_per_grain,
+        last.touching_per_grain, static_cast<unsigned long long>(last.hash));
   } else {
     std::printf("particles %zu, steps %d, threads/ranks %d, repeats %d (medians)\n", bed.state.size(), opt.steps,
                 threads, opt.repeats);
@@ -233,10 +256,12 @@ int bench_dem(const BenchDemOptions& opt) {
     if (opt.liggghts)
       std::printf("  LIGGGHTS    %8.2f M particle-steps/s\n  ratio       %8.2f\n", lig * 1e-6, engine / lig);
     std::printf("  memory      %8.0f bytes per particle (engine state)\n", bytes);
-    std::printf("  stages: integrate %.1f %%, neighbours %.1f %%, pair forces %.1f %%, wall forces %.1f %%, "
-                "gather %.1f %%, loads %.1f %%\n",
-                100 * stages.integrate_s / tot, 100 * stages.neighbors_s / tot, 100 * stages.pair_forces_s / tot,
-                100 * stages.wall_forces_s / tot, 100 * stages.gather_s / tot, 100 * stages.loads_s / tot);
+    std::printf("  pairs       %8.2f candidates and %.2f in contact per grain (at the end)\n",
+                last.candidates_per_grain, last.touching_per_grain);
+    std::printf("  final state %016llx (hash: any thread count gives it; a change of physics changes it)\n",
+                static_cast<unsigned long long>(last.hash));
+    std::printf("  stages: neighbours %.1f %%, contacts and integration %.1f %%, wall loads %.1f %%\n",
+                100 * stages.neighbors_s / tot, 100 * stages.contacts_s / tot, 100 * stages.loads_s / tot);
   }
   return 0;
 }
