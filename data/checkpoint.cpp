@@ -1,5 +1,6 @@
 #include "data/checkpoint.hpp"
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
@@ -8,6 +9,9 @@
 
 namespace flume {
 namespace {
+
+// 2: the one-pass engine's state (half-step velocities, drifted positions), session 4.
+constexpr std::int64_t kFormat = 2;
 
 template <class T>
 std::vector<std::int64_t> widen(const std::vector<T>& v) {
@@ -18,26 +22,33 @@ std::vector<T> narrow(const std::vector<std::int64_t>& v) {
   return std::vector<T>(v.begin(), v.end());
 }
 
-// A damaged checkpoint must not be indexed out of bounds: its arrays must agree.
-void check_consistent(const std::string& path, const Model& model, const State& s, const PairRecords& pairs) {
-  const std::size_t n = s.x_m.size();
+// A damaged checkpoint must not be indexed out of bounds: its arrays must agree. The indices are
+// checked as stored (64 bits), before they are narrowed.
+struct StoredPairs {
+  std::vector<std::int64_t> i, j, image_x, image_y, p, wall;
+};
+
+void check_consistent(const std::string& path, const Model& model, const State& s, const StoredPairs& q,
+                      std::size_t pair_springs, std::size_t wall_springs) {
+  const std::int64_t n = std::int64_t(s.x_m.size());
   auto fail = [&](const std::string& what) { throw h5::H5Error(path + ": damaged checkpoint: " + what); };
   for (std::size_t len : {s.v_m_s.size(), s.w_rad_s.size(), s.v_half_m_s.size(), s.w_half_rad_s.size(),
                           s.x_next_m.size(), s.r_m.size(), s.inv_mass_kg.size(), s.inv_inertia_kg_m2.size(),
                           s.id.size(), s.x_at_build_m.size()})
-    if (len != n) fail("the grain arrays differ in length");
-  const std::size_t np = pairs.size();
-  if (pairs.j.size() != np || pairs.image_x.size() != np || pairs.image_y.size() != np || pairs.shear.size() != np)
+    if (std::int64_t(len) != n) fail("the grain arrays differ in length");
+  for (GrainId id : s.id)
+    if (std::int64_t(id) >= n + s.removed) fail("a grain id beyond the grains there were");
+  const std::size_t np = q.i.size();
+  if (q.j.size() != np || q.image_x.size() != np || q.image_y.size() != np || pair_springs != np)
     fail("the pair arrays differ in length");
   for (std::size_t k = 0; k < np; ++k)
-    if (pairs.i[k] < 0 || pairs.i[k] >= pairs.j[k] || std::size_t(pairs.j[k]) >= n || std::abs(pairs.image_x[k]) > 1 ||
-        std::abs(pairs.image_y[k]) > 1)
+    if (q.i[k] < 0 || q.i[k] >= q.j[k] || q.j[k] >= n || std::abs(q.image_x[k]) > 1 || std::abs(q.image_y[k]) > 1)
       fail("pair " + std::to_string(k) + " names no pair of grains");
-  const WallPairList& W = s.wall_pairs;
-  if (W.wall.size() != W.size() || W.shear.size() != W.size()) fail("the wall pair arrays differ in length");
-  for (std::size_t k = 0; k < W.size(); ++k)
-    if (W.p[k] < 0 || std::size_t(W.p[k]) >= n || W.wall[k] < 0 || std::size_t(W.wall[k]) >= model.walls.size() ||
-        (k > 0 && W.p[k] < W.p[k - 1]))
+  const std::size_t nw = q.p.size();
+  if (q.wall.size() != nw || wall_springs != nw) fail("the wall pair arrays differ in length");
+  for (std::size_t k = 0; k < nw; ++k)
+    if (q.p[k] < 0 || q.p[k] >= n || q.wall[k] < 0 || q.wall[k] >= std::int64_t(model.walls.size()) ||
+        (k > 0 && q.p[k] < q.p[k - 1]))
       fail("wall pair " + std::to_string(k) + " names no grain and wall in order");
 }
 
@@ -105,6 +116,7 @@ void save_checkpoint(const std::string& path, const Model& model, const State& s
     h5::Group& r = f.root();
     r.write_text("scene_text", model.scene_text);
     r.attr("seed", std::int64_t(model.seed));
+    r.attr("checkpoint_format", kFormat);
     r.attr("step", s.step);
     r.attr("t_s", s.t_s);
     r.attr("t_at_build_s", s.t_at_build_s);
@@ -144,6 +156,9 @@ void save_checkpoint(const std::string& path, const Model& model, const State& s
 void load_checkpoint(const std::string& path, const Model& model, State& s, RunSeries& series) {
   h5::File f = h5::File::open(path, false);
   h5::Group& r = f.root();
+  if (!r.has_attr("checkpoint_format") || r.attr_int("checkpoint_format") != kFormat)
+    throw h5::H5Error(path + ": the checkpoint was written by another version of flume-twin; "
+                             "start the run afresh (without --resume)");
   if (r.read_text("scene_text") != model.scene_text || r.attr_int("seed") != std::int64_t(model.seed))
     throw h5::H5Error(path + ": the checkpoint was made from another scene or seed; refusing to resume");
   s = State();
@@ -167,17 +182,19 @@ void load_checkpoint(const std::string& path, const Model& model, State& s, RunS
   s.id = g.read_uint32("id");
   s.x_at_build_m = g.read_vec3("x_at_build_m");
   h5::Group p = r.open_group("pairs");
-  PairRecords pairs;
-  pairs.i = narrow<Index>(p.read_int64("i"));
-  pairs.j = narrow<Index>(p.read_int64("j"));
-  pairs.image_x = narrow<std::int8_t>(p.read_int64("image_x"));
-  pairs.image_y = narrow<std::int8_t>(p.read_int64("image_y"));
-  pairs.shear = p.read_vec3("shear_m");
   h5::Group w = r.open_group("wall_pairs");
-  s.wall_pairs.p = narrow<Index>(w.read_int64("p"));
-  s.wall_pairs.wall = narrow<std::int16_t>(w.read_int64("wall"));
+  StoredPairs stored{p.read_int64("i"), p.read_int64("j"), p.read_int64("image_x"), p.read_int64("image_y"),
+                     w.read_int64("p"), w.read_int64("wall")};
+  PairRecords pairs;
+  pairs.shear = p.read_vec3("shear_m");
   s.wall_pairs.shear = w.read_vec3("shear_m");
-  check_consistent(path, model, s, pairs);
+  check_consistent(path, model, s, stored, pairs.shear.size(), s.wall_pairs.shear.size());
+  pairs.i = narrow<Index>(stored.i);
+  pairs.j = narrow<Index>(stored.j);
+  pairs.image_x = narrow<std::int8_t>(stored.image_x);
+  pairs.image_y = narrow<std::int8_t>(stored.image_y);
+  s.wall_pairs.p = narrow<Index>(stored.p);
+  s.wall_pairs.wall = narrow<std::int16_t>(stored.wall);
   index_contact_lists(s, pairs);
   s.loads.force_n.assign(model.walls.size(), Vec3::Zero());
   read_series(r.open_group("series"), series);

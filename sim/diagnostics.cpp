@@ -19,7 +19,8 @@ Energy energy(const Model& model, const State& s) {
   }
   const ContactList& C = s.contacts;
   const ImageShifts shifts(model);
-  for (std::size_t p = 0; p < s.size(); ++p)
+  const std::size_t listed = C.start.empty() ? 0 : C.start.size() - 1;  // none before initialize()
+  for (std::size_t p = 0; p < listed; ++p)
     for (std::int32_t k = C.start[p]; k < C.start[p + 1]; ++k) {
       if (C.flags[k] & ContactList::kSecond) continue;  // each pair once
       const Index q = C.partner[k];

@@ -11,8 +11,8 @@
 namespace flume {
 namespace {
 
-// The step's one pass over the grains. Each grain sums its grain contacts and its wall contacts
-// in list order, adds gravity, then finishes velocity Verlet: the second half kick to t
+// The step's one pass over the grains. Each grain starts from its weight, adds its grain
+// contacts and its wall contacts in list order, then finishes velocity Verlet: the second half kick to t
 // (first_kick_s: half a step, or 0 when initialising), the first half kick of the next step and
 // its drift. It reads the positions and half-step velocities of every grain and writes its own
 // outputs, and the entries of pairs that it evaluates for both grains.
@@ -139,12 +139,13 @@ struct Pass {
   // will then be from where the lists were built.
   double integrate(std::int64_t p, const Vec3& f, const Vec3& tq) const {
     const double h = 0.5 * dt;
-    Vec3 v = vh[p] + first_kick_s * inv_m[p] * f;
+    const Vec3 v = vh[p] + first_kick_s * inv_m[p] * f;
     const Vec3 w = wh[p] + first_kick_s * inv_i[p] * tq;
-    if (release) v.x() += release_m_s;
-    v_out[p] = v;
+    v_out[p] = v;  // the release, if now, is added after the wall loads (step())
     w_out[p] = w;
-    const Vec3 v_next = v + h * inv_m[p] * f;
+    Vec3 v_released = v;
+    if (release) v_released.x() += release_m_s;
+    const Vec3 v_next = v_released + h * inv_m[p] * f;
     vh_out[p] = v_next;
     wh_out[p] = w + h * inv_i[p] * tq;
     x_out[p] = x[p] + dt * v_next;
@@ -238,6 +239,8 @@ void step(const Model& model, State& s, StageTimes* T) {
   const bool release = s.step == model.settle_steps && model.release_velocity_m_s != 0;
   timed(T ? &T->contacts_s : nullptr, [&] { evaluate_and_integrate(model, s, 0.5 * model.dt_s, release); });
   timed(T ? &T->loads_s : nullptr, [&] { wall_loads(model, s); });
+  if (release)  // the block's velocity from t = 0 on; the pass has drifted it already
+    for (auto& v : s.v_m_s) v.x() += model.release_velocity_m_s;
   if (T) ++T->steps;
 }
 

@@ -147,9 +147,14 @@ TEST_CASE("each pair's two copies stay exact negatives, whichever grain evaluate
   const int before = omp_get_max_threads();
   auto run = [&](int threads, bool check_copies) {
     omp_set_num_threads(threads);
+    int running = 0;  // the ranges split where the test counts them only if this many threads run
+#pragma omp parallel
+#pragma omp single
+    running = omp_get_num_threads();
+    REQUIRE(running == threads);
     State s = state_of(m, x, rad, v);
     initialize(m, s);
-    std::int64_t within = 0, across = 0, periodic = 0, mismatches = 0, sliding_springs = 0;
+    std::int64_t within = 0, across = 0, periodic = 0, mismatches = 0, with_spring = 0;
     for (int k = 1; k <= 6000; ++k) {
       step(m, s);
       if (!check_copies || k % 200 != 0) continue;
@@ -165,18 +170,18 @@ TEST_CASE("each pair's two copies stay exact negatives, whichever grain evaluate
           if (!touching || (C.flags[e] & ContactList::kSecond)) continue;
           ((p < half) == (std::size_t(C.partner[e]) < half) ? within : across) += 1;
           periodic += (C.flags[e] & ContactList::kShiftBits) != ContactList::image_flags(0, 0);
-          sliding_springs += !C.contact[e].shear_m.isZero(0.0);
+          with_spring += !C.contact[e].shear_m.isZero(0.0);
         }
     }
     omp_set_num_threads(before);
     INFO(threads << " threads: touching pairs seen within a range " << within << ", across " << across
-                 << ", through the periodic boundary " << periodic << ", with a spring " << sliding_springs);
+                 << ", through the periodic boundary " << periodic << ", with a spring " << with_spring);
     if (check_copies) {
       CHECK(mismatches == 0);
       CHECK(within > 100);
       CHECK(across > 10);
       CHECK(periodic > 10);
-      CHECK(sliding_springs > 100);
+      CHECK(with_spring > 100);
     }
     return state_hash(s);
   };

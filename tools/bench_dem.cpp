@@ -99,7 +99,7 @@ Bed make_bed(int particles) {
   State& s = bed.state;
   // The soft bed's overlaps are a thousand times too deep for kn 1e8: released as they are, the
   // bed would jump apart and the timed steps would step a sparse gas. Quench it: step under the
-  // benchmark law and stop every grain every 10 steps (a tenth of a stiff contact's duration),
+  // benchmark law and stop every grain every 10 steps (a third of a stiff contact's duration),
   // so that the overlaps relax to the weight's without the grains gaining speed.
   auto stop_grains = [&] {
     for (auto& v : s.v_m_s) v.setZero();
