@@ -26,7 +26,7 @@ Energy energy(const Model& model, const State& s) {
       const Index q = C.partner[k];
       const double overlap = s.r_m[p] + s.r_m[q] - shifts.separation(s.x_m[p], s.x_m[q], C.flags[k]).norm();
       if (overlap > 0) e.elastic_j += 0.5 * model.grain_grain.kn_n_per_m * overlap * overlap;
-      e.elastic_j += 0.5 * model.grain_grain.kt_n_per_m * C.contact[k].shear_m.squaredNorm();
+      e.elastic_j += 0.5 * model.grain_grain.kt_n_per_m * C.contact[C.pair[k]].shear_m.squaredNorm();
     }
   const WallPairList& W = s.wall_pairs;
   for (std::size_t k = 0; k < W.size(); ++k) {

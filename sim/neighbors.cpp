@@ -135,15 +135,17 @@ void index_contact_lists(State& s, const PairRecords& P) {
   for (std::size_t k = 0; k < P.size(); ++k) ++C.start[P.i[k] + 1], ++C.start[P.j[k] + 1];
   for (std::size_t p = 0; p < n; ++p) C.start[p + 1] += C.start[p];
   const std::size_t entries = std::size_t(C.start[n]);
-  C.partner.resize(entries), C.mirror.resize(entries), C.flags.resize(entries);
-  C.contact.assign(entries, ContactList::Contact{});
+  C.partner.resize(entries), C.pair.resize(entries), C.flags.resize(entries);
+  C.touching.resize(P.size());
+  C.contact.assign(P.size(), ContactList::Contact{});
   std::vector<std::int32_t> fill(C.start.begin(), C.start.end() - 1);
   for (std::size_t k = 0; k < P.size(); ++k) {
-    const std::uint8_t f = ContactList::image_flags(P.image_x[k], P.image_y[k]) |
-                           (P.shear[k].isZero(0.0) ? 0 : ContactList::kTouching);
+    const std::uint8_t f = ContactList::image_flags(P.image_x[k], P.image_y[k]);
     const std::int32_t a = fill[P.i[k]]++, b = fill[P.j[k]]++;
-    C.partner[a] = P.j[k], C.mirror[a] = b, C.flags[a] = f, C.contact[a].shear_m = P.shear[k];
-    C.partner[b] = P.i[k], C.mirror[b] = a, C.flags[b] = f | ContactList::kSecond, C.contact[b].shear_m = -P.shear[k];
+    C.partner[a] = P.j[k], C.pair[a] = std::int32_t(k), C.flags[a] = f;
+    C.partner[b] = P.i[k], C.pair[b] = std::int32_t(k), C.flags[b] = f | ContactList::kSecond;
+    C.touching[k] = !P.shear[k].isZero(0.0);
+    C.contact[k].shear_m = P.shear[k];
   }
   WallPairList& W = s.wall_pairs;
   W.force.assign(W.size(), Vec3::Zero());
@@ -163,7 +165,7 @@ PairRecords grain_pairs(const State& s) {
       P.i.push_back(Index(p)), P.j.push_back(C.partner[e]);
       P.image_x.push_back(std::int8_t(ContactList::image_x(C.flags[e])));
       P.image_y.push_back(std::int8_t(ContactList::image_y(C.flags[e])));
-      P.shear.push_back(C.contact[e].shear_m);
+      P.shear.push_back(C.contact[C.pair[e]].shear_m);
     }
   return P;
 }

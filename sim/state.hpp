@@ -19,31 +19,34 @@ struct PairRecords {
 
 // The same pairs listed under each grain (CSR), so that one pass per grain sums its contacts
 // and integrates it without a second pass to gather pair forces. A pair appears under both
-// grains, in pair order; each copy holds the spring as its grain sees it. Either grain can
-// evaluate the pair, with mirrored arithmetic (the periodic shift is always applied to the
-// pair's j), so the copies stay exact negatives of each other and Newton's third law holds to
-// the bit, whoever evaluates.
+// grains, in pair order; what it carries while touching (spring, force, torque term) is kept
+// once per pair, as its i sees it. Either grain can evaluate the pair, with mirrored arithmetic
+// (the periodic shift is always applied to the pair's j), so what j computes is the exact
+// negative of what i computes, and Newton's third law holds to the bit, whoever evaluates.
 struct ContactList {
-  // flags: bits 0-1 the pair's image_x + 1, bits 2-3 image_y + 1, then these:
+  // flags: bits 0-1 the pair's image_x + 1, bits 2-3 image_y + 1, then this:
   static constexpr std::uint8_t kSecond = 0x10;    // this grain is the pair's j
-  static constexpr std::uint8_t kTouching = 0x20;  // in contact at the last evaluation
   static constexpr std::uint8_t kShiftBits = 0x1f;  // what the separation depends on
 
-  // What an entry carries while touching, together: the pass reads and writes it as one.
+  // What a pair carries while touching, together: the pass reads and writes it as one.
   struct Contact {
-    Vec3 shear_m = Vec3::Zero();   // tangential spring of this grain relative to the partner
-    Vec3 force_n = Vec3::Zero();   // on this grain at the last evaluation; zero while apart
-    // (R - overlap/2) n x F_t [N m], written by the pair's i into a j entry that it evaluated
-    // for both (see step.cpp); the torque on this grain is minus it
+    Vec3 shear_m = Vec3::Zero();   // tangential spring of i relative to j
+    Vec3 force_n = Vec3::Zero();   // on i at the last evaluation; zero while apart
+    // (R_j - overlap/2) n x F_t [N m], which i writes for j when it evaluates the pair for both
+    // (see step.cpp); the torque on j is minus it
     Vec3 lever_torque_nm = Vec3::Zero();
   };
 
+  // Per entry (two per pair):
   std::vector<std::int32_t> start;  // (n + 1): grain p's entries are [start[p], start[p + 1])
   std::vector<Index> partner;
-  std::vector<std::int32_t> mirror;  // the same pair's entry under the partner
+  std::vector<std::int32_t> pair;  // the entry's pair, an index into the per-pair arrays
   std::vector<std::uint8_t> flags;
+  // Per pair, in pair order:
+  std::vector<std::uint8_t> touching;  // in contact at the last evaluation
   std::vector<Contact> contact;
-  std::size_t size() const { return partner.size(); }
+  std::size_t size() const { return partner.size(); }  // entries
+  std::size_t pairs() const { return contact.size(); }
 
   static std::uint8_t image_flags(int image_x, int image_y) { return std::uint8_t((image_x + 1) | ((image_y + 1) << 2)); }
   static int image_x(std::uint8_t f) { return (f & 3) - 1; }

@@ -15,13 +15,15 @@ namespace {
 // contacts and its wall contacts in list order, then finishes velocity Verlet: the second half kick to t
 // (first_kick_s: half a step, or 0 when initialising), the first half kick of the next step and
 // its drift. It reads the positions and half-step velocities of every grain and writes its own
-// outputs, and the entries of pairs that it evaluates for both grains.
+// outputs, and the records of the pairs it evaluates.
 //
 // Who evaluates a pair: each thread takes a contiguous range of grains, in order. A pair whose
 // two grains are in the same range is evaluated once, by its i (the lower index, visited
-// first), which writes the j entry too; a pair across two ranges is evaluated by both grains,
-// each for itself. Both ways give the same bits (mirrored arithmetic, see ContactList), so the
-// result does not depend on the thread count.
+// first), which writes the pair's record for j to read; a pair across two ranges is evaluated
+// by both grains, each for itself, from the record as the last step left it: i's new record
+// waits in the thread's list of cross writes until every thread is past its range. Both ways
+// give the same bits (mirrored arithmetic, see ContactList), so the result does not depend on
+// the thread count.
 //
 // Everything is held as plain pointers and values, copied into each thread, so that the loops
 // keep them in registers: the flag writes are byte stores, which may alias anything the
@@ -31,15 +33,21 @@ struct Pass {
     Vec3 lo, hi, v;
     bool active;
   };
+  struct CrossWrite {  // a pair across two ranges, as its i left it
+    std::int32_t pair;
+    std::uint8_t touching;
+    ContactList::Contact contact;
+  };
 
   double dt, first_kick_s, release_m_s;
   bool release, built;
   Vec3 gravity;
   ContactLaw gg, gw;
   ImageShifts shifts;
-  const std::int32_t *start, *mirror;
+  const std::int32_t *start, *pair;
   const Index* partner;
-  std::uint8_t* flags;
+  const std::uint8_t* flags;
+  std::uint8_t* touching;
   ContactList::Contact* contact;
   const std::int32_t* wall_start;
   const std::int16_t* wall_of;
@@ -51,18 +59,20 @@ struct Pass {
   Vec3 *v_out, *w_out, *vh_out, *wh_out, *x_out;
 
   // Grain p's contacts with grains; [begin, end) is this thread's range.
-  void grain_contacts(std::int64_t p, std::int64_t begin, std::int64_t end, Vec3& f, Vec3& tq) const {
+  void grain_contacts(std::int64_t p, std::int64_t begin, std::int64_t end, Vec3& f, Vec3& tq,
+                      std::vector<CrossWrite>& cross) const {
     const Vec3 xp = x[p], vp = vh[p], wp = wh[p];
     const double rp = r[p];
     const std::int32_t e_end = start[p + 1];
     for (std::int32_t e = start[p]; e < e_end; ++e) {
       const Index q = partner[e];
+      const std::int32_t k = pair[e];
       const std::uint8_t fl = flags[e];
       const bool second = fl & ContactList::kSecond;
       if (second && q >= begin) {  // evaluated by q, earlier in this range
-        if (fl & ContactList::kTouching) {
-          f += contact[e].force_n;
-          tq -= contact[e].lever_torque_nm;
+        if (touching[k]) {
+          f -= contact[k].force_n;
+          tq -= contact[k].lever_torque_nm;
         }
         continue;
       }
@@ -71,38 +81,34 @@ struct Pass {
       const double reach = rp + r[q];
       const double dist2 = d.squaredNorm();
       if (dist2 >= reach * reach) {  // apart: no force, and the spring is released
-        if (fl & ContactList::kTouching) {
-          flags[e] = fl & ~ContactList::kTouching;
-          contact[e].shear_m.setZero();
-          contact[e].force_n.setZero();
+        if (!second && touching[k]) {
           if (for_both) {
-            const std::int32_t m = mirror[e];
-            flags[m] &= ~ContactList::kTouching;
-            contact[m].shear_m.setZero();
-            contact[m].force_n.setZero();
+            touching[k] = 0;
+            contact[k] = ContactList::Contact{};
+          } else {
+            cross.push_back({k, 0, ContactList::Contact{}});
           }
         }
         continue;
       }
-      flags[e] = fl | ContactList::kTouching;
       const double dist = std::sqrt(dist2);
       const Vec3 nrm = d / dist;
       const double overlap = reach - dist, half = 0.5 * overlap;
       const Vec3 v_rel = vp - vh[q] - ((rp - half) * wp + (r[q] - half) * wh[q]).cross(nrm);
       const double m_eff = 1.0 / (inv_m[p] + inv_m[q]);
       Vec3 ft;
-      ContactList::Contact& c = contact[e];
-      const Vec3 fc = contact_force(gg, nrm, overlap, v_rel, m_eff, dt, c.shear_m, ft);
+      Vec3 shear = second ? Vec3(-contact[k].shear_m) : contact[k].shear_m;  // as this grain sees it
+      const Vec3 fc = contact_force(gg, nrm, overlap, v_rel, m_eff, dt, shear, ft);
       const Vec3 n_cross_ft = nrm.cross(ft);  // the same from both sides: (-n) x (-F_t)
-      c.force_n = fc;
       f += fc;
       tq -= (rp - half) * n_cross_ft;
+      if (second) continue;  // a pair across ranges, seen from j: its i writes the record
+      const ContactList::Contact c{shear, fc, (r[q] - half) * n_cross_ft};
       if (for_both) {
-        const std::int32_t m = mirror[e];
-        flags[m] |= ContactList::kTouching;
-        contact[m].shear_m = -c.shear_m;
-        contact[m].force_n = -fc;
-        contact[m].lever_torque_nm = (r[q] - half) * n_cross_ft;
+        touching[k] = 1;
+        contact[k] = c;
+      } else {
+        cross.push_back({k, 1, c});
       }
     }
   }
@@ -166,7 +172,8 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   const bool built = s.x_at_build_m.size() == s.size();
   const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release, built,
                     model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
-                    C.start.data(), C.mirror.data(), C.partner.data(), C.flags.data(), C.contact.data(),
+                    C.start.data(), C.pair.data(), C.partner.data(), C.flags.data(), C.touching.data(),
+                    C.contact.data(),
                     W.start.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(),
                     s.x_at_build_m.data(), s.r_m.data(), s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
@@ -179,12 +186,20 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     const Pass pass = shared;
     const int threads = omp_get_num_threads(), thread = omp_get_thread_num();
     const std::int64_t begin = n * thread / threads, end = n * (thread + 1) / threads;
+    thread_local std::vector<Pass::CrossWrite> cross;  // kept from step to step: no allocation
+    cross.clear();
     for (std::int64_t p = begin; p < end; ++p) {
       Vec3 f = pass.gravity / pass.inv_m[p];
       Vec3 tq = Vec3::Zero();
-      pass.grain_contacts(p, begin, end, f, tq);
+      pass.grain_contacts(p, begin, end, f, tq, cross);
       pass.wall_contacts(p, f, tq);
       moved2 = std::max(moved2, pass.integrate(p, f, tq));
+    }
+#pragma omp barrier
+    // Every j has read the records it needed: the pairs across ranges take their new state.
+    for (const Pass::CrossWrite& w : cross) {
+      pass.touching[w.pair] = w.touching;
+      pass.contact[w.pair] = w.contact;
     }
   }
   s.v_half_m_s.swap(s.v_half_out_m_s);
@@ -221,8 +236,14 @@ void timed(double* acc, F&& f) {
 
 }  // namespace
 
-void initialize(const Model& model, State& s) {
-  rebuild_neighbors(model, s);
+void initialize(const Model& model, State& s, Lists lists) {
+  double moved2_m2 = std::numeric_limits<double>::infinity();
+  if (lists == Lists::keep_while_valid && s.x_at_build_m.size() == s.size()) {
+    moved2_m2 = 0;
+    for (std::size_t p = 0; p < s.size(); ++p)
+      moved2_m2 = std::max(moved2_m2, (s.x_m[p] - s.x_at_build_m[p]).squaredNorm());
+  }
+  if (needs_rebuild(model, s, moved2_m2)) rebuild_neighbors(model, s);
   s.v_half_m_s = s.v_m_s;  // the forces of the initial state see its own velocities
   s.w_half_rad_s = s.w_rad_s;
   evaluate_and_integrate(model, s, 0.0, false);  // no kick to t: the state is at t already

@@ -19,7 +19,11 @@ struct StageTimes {
 
 // Builds the lists and evaluates the forces of the initial state, so the first step can kick.
 // Call it again after changing positions, velocities or the model's laws from outside.
-void initialize(const Model& model, State& state);
+// Lists::keep_while_valid keeps the lists when the grains, their radii and the skin are as they
+// were built and no grain has moved out of the lists' margin (changed velocities, say, or
+// springs): a rebuild then would find the same pairs, at the cost of a neighbour search.
+enum class Lists { rebuild, keep_while_valid };
+void initialize(const Model& model, State& state, Lists lists = Lists::rebuild);
 
 // Advances the state by model.dt_s. Applies the model's release (block velocity) when the step
 // reaches t = 0. Pass times to accumulate per-stage wall-clock time.

@@ -2,6 +2,7 @@
 // Helpers shared by the tests: small hand-built models for single-contact experiments.
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <numbers>
@@ -16,9 +17,26 @@
 #include "sim/state.hpp"
 #include "sim/step.hpp"
 
+#include <unistd.h>
+
 namespace flume::test {
 
 constexpr double rho = 2650.0;
+
+// This process's scratch folder, removed when it ends. It is named after the process, so that
+// suites run side by side (two clones, or ctest -j) never write into each other's files.
+inline const std::filesystem::path& scratch_dir() {
+  static const struct Scratch {
+    std::filesystem::path dir =
+        std::filesystem::temp_directory_path() / ("flume-test-" + std::to_string(::getpid()));
+    Scratch() { std::filesystem::create_directories(dir); }
+    ~Scratch() {
+      std::error_code ec;
+      std::filesystem::remove_all(dir, ec);
+    }
+  } s;
+  return s.dir;
+}
 
 inline double sphere_mass(double r) { return rho * 4.0 / 3.0 * std::numbers::pi * r * r * r; }
 

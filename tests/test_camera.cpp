@@ -74,12 +74,6 @@ Blob blob(const cv::Mat& image, const cv::Mat& empty) {
   return b;
 }
 
-std::string temp_path(const std::string& name) {
-  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "flume-test-camera";
-  std::filesystem::create_directories(dir);
-  return (dir / name).string();
-}
-
 }  // namespace
 
 TEST_CASE("project() is cv::projectPoints", "[camera][projection]") {
@@ -273,7 +267,6 @@ TEST_CASE("dense optical flow on side-view frames of a chute flow recovers its s
   const std::int64_t next = s.step + std::llround(1.0 / (d.fps * m.dt_s));
   while (s.step < next) step(m, s);
   const CameraFrame b = camera.render(s, 1, 11);
-  cv::imwrite(temp_path("chute-side.png"), a.image);
 
   cv::Mat grey_a, grey_b, flow;
   cv::cvtColor(a.image, grey_a, cv::COLOR_BGR2GRAY);

@@ -123,12 +123,12 @@ TEST_CASE("single impacts match LIGGGHTS 3.8 with its own gamma and time step", 
 }
 
 // A pair is listed under both grains. Within one thread's range of grains it is evaluated once,
-// by its i, which writes the j copy; across two ranges each grain evaluates it for itself
-// (sim/step.cpp). Both must give the same bits: the copies stay exact negatives, and the run
-// does not depend on where the ranges split. A damped, frictional heap of 400 grains of two
-// sizes, periodic in x and y, settling on a floor, so that springs build up and pairs cross
-// the periodic boundary and the thread boundary.
-TEST_CASE("each pair's two copies stay exact negatives, whichever grain evaluates them", "[contact][determinism]") {
+// by its i, which writes the pair's record for j; across two ranges each grain evaluates it for
+// itself (sim/step.cpp). Both must give the same bits, so that the run does not depend on where
+// the ranges split. A damped, frictional heap of 400 grains of two sizes, periodic in x and y,
+// settling on a floor, so that springs build up and pairs cross the periodic boundary and the
+// thread boundary.
+TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][determinism]") {
   const double L = 0.06;
   Model m = bare_model(1e5, 0.5, 0.5, 0.004, 0.006, 20);
   m.periodic = {true, true, 0.0, L, 0.0, L};
@@ -145,7 +145,7 @@ TEST_CASE("each pair's two copies stay exact negatives, whichever grain evaluate
     rad.push_back(k % 2 ? 0.006 : 0.004);
   }
   const int before = omp_get_max_threads();
-  auto run = [&](int threads, bool check_copies) {
+  auto run = [&](int threads, bool check_lists) {
     omp_set_num_threads(threads);
     int running = 0;  // the ranges split where the test counts them only if this many threads run
 #pragma omp parallel
@@ -157,26 +157,28 @@ TEST_CASE("each pair's two copies stay exact negatives, whichever grain evaluate
     std::int64_t within = 0, across = 0, periodic = 0, mismatches = 0, with_spring = 0;
     for (int k = 1; k <= 6000; ++k) {
       step(m, s);
-      if (!check_copies || k % 200 != 0) continue;
+      if (!check_lists || k % 200 != 0) continue;
       const ContactList& C = s.contacts;
       const std::size_t half = s.size() / 2;  // where two threads split the grains
+      std::vector<int> listed(C.pairs(), 0);
       for (std::size_t p = 0; p < s.size(); ++p)
         for (std::int32_t e = C.start[p]; e < C.start[p + 1]; ++e) {
-          const std::int32_t mi = C.mirror[e];
-          const bool touching = C.flags[e] & ContactList::kTouching;
-          if (touching != bool(C.flags[mi] & ContactList::kTouching) ||
-              C.contact[e].force_n != -C.contact[mi].force_n || C.contact[e].shear_m != -C.contact[mi].shear_m)
-            ++mismatches;
-          if (!touching || (C.flags[e] & ContactList::kSecond)) continue;
+          const std::int32_t k = C.pair[e];
+          const bool second = C.flags[e] & ContactList::kSecond;
+          listed[k] += second ? 2 : 1;  // once under each of its grains
+          const ContactList::Contact& c = C.contact[k];
+          if (!C.touching[k] && !(c.shear_m.isZero(0.0) && c.force_n.isZero(0.0))) ++mismatches;
+          if (!C.touching[k] || second) continue;
           ((p < half) == (std::size_t(C.partner[e]) < half) ? within : across) += 1;
           periodic += (C.flags[e] & ContactList::kShiftBits) != ContactList::image_flags(0, 0);
-          with_spring += !C.contact[e].shear_m.isZero(0.0);
+          with_spring += !c.shear_m.isZero(0.0);
         }
+      for (int l : listed) mismatches += l != 3;
     }
     omp_set_num_threads(before);
     INFO(threads << " threads: touching pairs seen within a range " << within << ", across " << across
                  << ", through the periodic boundary " << periodic << ", with a spring " << with_spring);
-    if (check_copies) {
+    if (check_lists) {
       CHECK(mismatches == 0);
       CHECK(within > 100);
       CHECK(across > 10);

@@ -45,8 +45,7 @@ GasRun run_gas(double steps_per_contact) {
     step(m, s);
     if (k % 1000 == 0) {
       worst = std::max(worst, std::abs(energy(m, s).total_j() - e0) / e0);
-      for (std::size_t e = 0; e < s.contacts.size(); ++e)  // each pair once
-        contacts += !(s.contacts.flags[e] & ContactList::kSecond) && s.contacts.contact[e].force_n.squaredNorm() > 0;
+      for (const ContactList::Contact& c : s.contacts.contact) contacts += c.force_n.squaredNorm() > 0;
     }
   }
   return {worst, contacts};

@@ -33,17 +33,7 @@ namespace {
 const fs::path kExamples = fs::path(FLUME_SOURCE_DIR) / ".." / "shared" / "lab-examples";
 
 // This process's folder of spoiled copies, removed when the tests end.
-fs::path scratch() {
-  static const struct Scratch {
-    fs::path dir = fs::temp_directory_path() / ("flume-test-import-" + std::to_string(getpid()));
-    Scratch() { fs::create_directories(dir); }
-    ~Scratch() {
-      std::error_code ec;
-      fs::remove_all(dir, ec);
-    }
-  } s;
-  return s.dir;
-}
+const fs::path& scratch() { return test::scratch_dir(); }
 
 std::string slurp(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);

@@ -12,6 +12,7 @@
 #include "sim/model.hpp"
 #include "tools/replay.hpp"
 #include "tools/runner.hpp"
+#include "support.hpp"
 
 using namespace flume;
 namespace fs = std::filesystem;
@@ -28,7 +29,7 @@ std::string slurp(const std::string& path) {
 }
 
 fs::path temp_dir(const std::string& name) {
-  fs::path d = fs::temp_directory_path() / "flume-test-replay" / name;
+  fs::path d = test::scratch_dir() / name;
   fs::remove_all(d);
   fs::create_directories(d);
   return d;

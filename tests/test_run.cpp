@@ -118,9 +118,7 @@ bool same_bits(const std::vector<std::vector<double>>& a, const std::vector<std:
 }
 
 std::string temp_path(const std::string& name) {
-  fs::path dir = fs::temp_directory_path() / "flume-test-run";
-  fs::create_directories(dir);
-  return (dir / name).string();
+  return (test::scratch_dir() / name).string();
 }
 
 int run_text(const std::string& text, const std::string& out, int threads, std::int64_t stop = -1, bool resume = false,
@@ -233,7 +231,7 @@ tvec_m = [-0.25, 0.05, 0.6]
   REQUIRE(coverage != cam.truth.end());
   CHECK(coverage->second.size() == 41 * 8 * 10);  // (frames, 120 / 16 -> 8, 160 / 16 -> 10)
 
-  const fs::path again = fs::temp_directory_path() / "flume-test-run" / "rendered";
+  const fs::path again = test::scratch_dir() / "rendered";
   fs::remove_all(again);
   const int n = render_run(out, "side", again.string(), FrameFormat::png);
   CHECK(n == 26);  // one per snapshot: settling (6) and after the release (20)

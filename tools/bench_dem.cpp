@@ -107,7 +107,7 @@ Bed make_bed(int particles) {
   };
   for (int q = 0; q < kQuenches; ++q) {
     stop_grains();
-    initialize(m, s);
+    initialize(m, s, Lists::keep_while_valid);  // the grains have barely moved: no search
     for (int k = 0; k < 10; ++k) step(m, s);
   }
   stop_grains();
@@ -126,7 +126,7 @@ std::size_t state_bytes(const State& s) {
   const WallPairList& W = s.wall_pairs;
   return b(s.x_m) + b(s.v_m_s) + b(s.w_rad_s) + b(s.r_m) + b(s.inv_mass_kg) + b(s.inv_inertia_kg_m2) + b(s.id) +
          b(s.v_half_m_s) + b(s.w_half_rad_s) + b(s.x_next_m) + b(s.v_half_out_m_s) + b(s.w_half_out_rad_s) +
-         b(s.x_at_build_m) + b(C.start) + b(C.partner) + b(C.mirror) + b(C.flags) + b(C.contact) + b(W.p) + b(W.wall) +
+         b(s.x_at_build_m) + b(C.start) + b(C.partner) + b(C.pair) + b(C.flags) + b(C.touching) + b(C.contact) + b(W.p) + b(W.wall) +
          b(W.shear) + b(W.force) + b(W.touching) + b(W.start);
 }
 
@@ -145,9 +145,9 @@ EngineRun time_engine(const Bed& bed, int steps) {
   const double seconds = omp_get_wtime() - t0;
   const ContactList& C = s.contacts;
   std::size_t touching = 0;
-  for (std::uint8_t f : C.flags) touching += (f & ContactList::kTouching) != 0;
+  for (std::uint8_t t : C.touching) touching += t;
   const double n = double(s.size());
-  return {seconds, T, state_hash(s), 0.5 * double(C.size()) / n, 0.5 * double(touching) / n};
+  return {seconds, T, state_hash(s), double(C.pairs()) / n, double(touching) / n};
 }
 
 std::string fill_template(std::string text, const std::vector<std::pair<std::string, std::string>>& values) {
