@@ -26,8 +26,8 @@ find_path(LIBDEFLATE_INCLUDE_DIR libdeflate.h REQUIRED)
 find_library(LIBDEFLATE_LIBRARY deflate REQUIRED)
 
 # Aggregates are initialised in part on purpose (the rest keep their defaults). No fused
-# multiply-adds by contraction: the engine's pair copies are exact negatives only if a*b + c*d
-# is rounded the same both ways (sim/state.hpp, ContactList).
+# multiply-adds by contraction: what a pair's j computes is the exact negative of what its i
+# computes only if a*b + c*d is rounded the same both ways (sim/state.hpp, ContactList).
 add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-missing-field-initializers -ffp-contract=off)
 
 # sim/: scene -> model -> state, step(). Knows no file format beyond the scene TOML.

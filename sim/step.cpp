@@ -26,7 +26,7 @@ namespace {
 // the thread count.
 //
 // Everything is held as plain pointers and values, copied into each thread, so that the loops
-// keep them in registers: the flag writes are byte stores, which may alias anything the
+// keep them in registers: the touching writes are byte stores, which may alias anything the
 // compiler would otherwise have to reload through State at every entry.
 struct Pass {
   struct WallNow {  // a wall where it is at this step (the gate moves)
