@@ -19,14 +19,13 @@ Energy energy(const Model& model, const State& s) {
   }
   const ContactList& C = s.contacts;
   const ImageShifts shifts(model);
-  const std::size_t listed = C.start.empty() ? 0 : C.start.size() - 1;  // none before initialize()
+  const std::size_t listed = C.first.empty() ? 0 : C.first.size() - 1;  // none before initialize()
   for (std::size_t p = 0; p < listed; ++p)
-    for (std::int32_t k = C.start[p]; k < C.start[p + 1]; ++k) {
-      if (C.flags[k] & ContactList::kSecond) continue;  // each pair once
-      const Index q = C.partner[k];
-      const double overlap = s.r_m[p] + s.r_m[q] - shifts.separation(s.x_m[p], s.x_m[q], C.flags[k]).norm();
+    for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
+      const Index q = C.j[k];
+      const double overlap = s.r_m[p] + s.r_m[q] - shifts.separation(s.x_m[p], s.x_m[q], C.image[k]).norm();
       if (overlap > 0) e.elastic_j += 0.5 * model.grain_grain.kn_n_per_m * overlap * overlap;
-      e.elastic_j += 0.5 * model.grain_grain.kt_n_per_m * C.contact[C.pair[k]].shear_m.squaredNorm();
+      e.elastic_j += 0.5 * model.grain_grain.kt_n_per_m * C.shear_m[k].squaredNorm();
     }
   const WallPairList& W = s.wall_pairs;
   for (std::size_t k = 0; k < W.size(); ++k) {

@@ -65,11 +65,14 @@ void permute(std::vector<T>& v, const std::vector<Index>& order) {
 }
 
 // Reorders (or, with fewer indices, filters) every per-grain array: row k <- row order[k].
-// The integrator's scratch (x_next_m, the half-step outputs) holds nothing yet and is only resized.
+// The integrator's scratch (x_next_m, the half-step outputs) holds nothing yet and is only resized;
+// the sums' starts move with their grains once the pass has made them.
 void permute_grains(State& s, const std::vector<Index>& order) {
+  const std::size_t n = s.size();
   permute(s.x_m, order), permute(s.v_m_s, order), permute(s.w_rad_s, order);
   permute(s.v_half_m_s, order), permute(s.w_half_rad_s, order);
   permute(s.r_m, order), permute(s.inv_mass_kg, order), permute(s.inv_inertia_kg_m2, order), permute(s.id, order);
+  if (s.force_sum_n.size() == n) permute(s.force_sum_n, order), permute(s.torque_sum_nm, order);
   s.x_next_m.resize(order.size()), s.v_half_out_m_s.resize(order.size()), s.w_half_out_rad_s.resize(order.size());
 }
 
@@ -131,22 +134,31 @@ ImageShifts::ImageShifts(const Model& model) {
 void index_contact_lists(State& s, const PairRecords& P) {
   const std::size_t n = s.size();
   ContactList& C = s.contacts;
-  C.start.assign(n + 1, 0);
-  for (std::size_t k = 0; k < P.size(); ++k) ++C.start[P.i[k] + 1], ++C.start[P.j[k] + 1];
-  for (std::size_t p = 0; p < n; ++p) C.start[p + 1] += C.start[p];
-  const std::size_t entries = std::size_t(C.start[n]);
-  C.partner.resize(entries), C.pair.resize(entries), C.flags.resize(entries);
-  C.touching.resize(P.size());
-  C.contact.assign(P.size(), ContactList::Contact{});
-  std::vector<std::int32_t> fill(C.start.begin(), C.start.end() - 1);
-  for (std::size_t k = 0; k < P.size(); ++k) {
-    const std::uint8_t f = ContactList::image_flags(P.image_x[k], P.image_y[k]);
-    const std::int32_t a = fill[P.i[k]]++, b = fill[P.j[k]]++;
-    C.partner[a] = P.j[k], C.pair[a] = std::int32_t(k), C.flags[a] = f;
-    C.partner[b] = P.i[k], C.pair[b] = std::int32_t(k), C.flags[b] = f | ContactList::kSecond;
-    C.touching[k] = !P.shear[k].isZero(0.0);
-    C.contact[k].shear_m = P.shear[k];
+  C.first.assign(n + 1, 0);
+  C.second.assign(n + 1, 0);
+  for (std::size_t k = 0; k < P.size(); ++k) ++C.first[P.i[k] + 1], ++C.second[P.j[k] + 1];
+  for (std::size_t p = 0; p < n; ++p) C.first[p + 1] += C.first[p], C.second[p + 1] += C.second[p];
+  // Pair order groups the pairs by i, keeping the given order within a grain (a search and a
+  // checkpoint give them grouped already, so the order is theirs).
+  const std::size_t pairs = P.size();
+  C.j.resize(pairs), C.image.resize(pairs), C.touching.resize(pairs), C.shear_m.resize(pairs);
+  std::vector<std::int32_t> at(pairs);
+  std::vector<std::int32_t> fill(C.first.begin(), C.first.end() - 1);
+  for (std::size_t k = 0; k < pairs; ++k) {
+    const std::int32_t a = at[k] = fill[P.i[k]]++;
+    C.j[a] = P.j[k];
+    C.image[a] = ContactList::image_flags(P.image_x[k], P.image_y[k]);
+    C.touching[a] = !P.shear[k].isZero(0.0);
+    C.shear_m[a] = P.shear[k];
   }
+  // Under each j, ascending i: visit the pairs in pair order.
+  C.second_i.resize(pairs), C.second_pair.resize(pairs);
+  fill.assign(C.second.begin(), C.second.end() - 1);
+  for (std::size_t p = 0; p < n; ++p)
+    for (std::int32_t a = C.first[p]; a < C.first[p + 1]; ++a) {
+      const std::int32_t b = fill[C.j[a]]++;
+      C.second_i[b] = Index(p), C.second_pair[b] = a;
+    }
   WallPairList& W = s.wall_pairs;
   W.force.assign(W.size(), Vec3::Zero());
   W.touching.resize(W.size());
@@ -159,19 +171,18 @@ void index_contact_lists(State& s, const PairRecords& P) {
 PairRecords grain_pairs(const State& s) {
   const ContactList& C = s.contacts;
   PairRecords P;
-  for (std::size_t p = 0; p + 1 < C.start.size(); ++p)
-    for (std::int32_t e = C.start[p]; e < C.start[p + 1]; ++e) {
-      if (C.flags[e] & ContactList::kSecond) continue;
-      P.i.push_back(Index(p)), P.j.push_back(C.partner[e]);
-      P.image_x.push_back(std::int8_t(ContactList::image_x(C.flags[e])));
-      P.image_y.push_back(std::int8_t(ContactList::image_y(C.flags[e])));
-      P.shear.push_back(C.contact[C.pair[e]].shear_m);
+  for (std::size_t p = 0; p + 1 < C.first.size(); ++p)
+    for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
+      P.i.push_back(Index(p)), P.j.push_back(C.j[k]);
+      P.image_x.push_back(std::int8_t(ContactList::image_x(C.image[k])));
+      P.image_y.push_back(std::int8_t(ContactList::image_y(C.image[k])));
+      P.shear.push_back(C.shear_m[k]);
     }
   return P;
 }
 
 bool needs_rebuild(const Model& model, const State& s, double max_displacement2_m2) {
-  if (s.contacts.start.size() != s.size() + 1) return true;
+  if (s.contacts.first.size() != s.size() + 1) return true;
   const double d = std::sqrt(max_displacement2_m2);
   return 2.0 * d > model.skin_m || d + max_wall_travel(model, s.t_at_build_s, s.t_s) > model.skin_m;
 }

@@ -17,36 +17,29 @@ struct PairRecords {
   std::size_t size() const { return i.size(); }
 };
 
-// The same pairs listed under each grain (CSR), so that one pass per grain sums its contacts
-// and integrates it without a second pass to gather pair forces. A pair appears under both
-// grains, in pair order; what it carries while touching (spring, force, torque term) is kept
-// once per pair, as its i sees it. Either grain can evaluate the pair, with mirrored arithmetic
-// (the periodic shift is always applied to the pair's j), so what j computes is the exact
-// negative of what i computes, and Newton's third law holds to the bit, whoever evaluates.
+// The same pairs as the pass uses them. Each pair is kept once, in pair order (grouped by i,
+// ascending), with what it carries while touching: i visits its pairs as they lie. A pair
+// whose two grains fall in different threads' ranges is also evaluated by its j (see step.cpp),
+// which finds it through a second index, by grain as j. Either grain can evaluate a pair, with
+// mirrored arithmetic (the periodic shift is always applied to the pair's j), so what j
+// computes is the exact negative of what i computes, and Newton's third law holds to the bit,
+// whoever evaluates.
 struct ContactList {
   // flags: bits 0-1 the pair's image_x + 1, bits 2-3 image_y + 1, then this:
-  static constexpr std::uint8_t kSecond = 0x10;    // this grain is the pair's j
+  static constexpr std::uint8_t kSecond = 0x10;    // the side evaluating is the pair's j
   static constexpr std::uint8_t kShiftBits = 0x1f;  // what the separation depends on
 
-  // What a pair carries while touching, together: the pass reads and writes it as one.
-  struct Contact {
-    Vec3 shear_m = Vec3::Zero();   // tangential spring of i relative to j
-    Vec3 force_n = Vec3::Zero();   // on i at the last evaluation; zero while apart
-    // (R_j - overlap/2) n x F_t [N m], which i writes for j when it evaluates the pair for both
-    // (see step.cpp); the torque on j is minus it
-    Vec3 lever_torque_nm = Vec3::Zero();
-  };
-
-  // Per entry (two per pair):
-  std::vector<std::int32_t> start;  // (n + 1): grain p's entries are [start[p], start[p + 1])
-  std::vector<Index> partner;
-  std::vector<std::int32_t> pair;  // the entry's pair, an index into the per-pair arrays
-  std::vector<std::uint8_t> flags;
   // Per pair, in pair order:
+  std::vector<std::int32_t> first;   // (n + 1): grain p's pairs as i are [first[p], first[p + 1])
+  std::vector<Index> j;
+  std::vector<std::uint8_t> image;     // the image flags of j seen from i (no kSecond)
   std::vector<std::uint8_t> touching;  // in contact at the last evaluation
-  std::vector<Contact> contact;
-  std::size_t size() const { return partner.size(); }  // entries
-  std::size_t pairs() const { return contact.size(); }
+  std::vector<Vec3> shear_m;           // tangential spring of i relative to j; zero while apart
+  // By grain as j (CSR), ascending i:
+  std::vector<std::int32_t> second;  // (n + 1): grain p's pairs as j are [second[p], second[p + 1])
+  std::vector<Index> second_i;
+  std::vector<std::int32_t> second_pair;  // the pair, an index into the per-pair arrays
+  std::size_t pairs() const { return j.size(); }
 
   static std::uint8_t image_flags(int image_x, int image_y) { return std::uint8_t((image_x + 1) | ((image_y + 1) << 2)); }
   static int image_x(std::uint8_t f) { return (f & 3) - 1; }
@@ -87,6 +80,10 @@ struct State {
   double next_moved2_m2 = 0;
   // Scratch for the next half-step velocities (the pass reads one pair of arrays, writes these).
   std::vector<Vec3> v_half_out_m_s, w_half_out_rad_s;
+  // What a grain's force and torque sum starts from when the pass reaches it: its weight and
+  // zero between passes; during a pass, the pairs that earlier grains evaluated for both add
+  // their share (step.cpp). Empty until initialize().
+  std::vector<Vec3> force_sum_n, torque_sum_nm;
 
   ContactList contacts;
   WallPairList wall_pairs;

@@ -11,23 +11,24 @@
 namespace flume {
 namespace {
 
-// The step's one pass over the grains. Each grain starts from its weight, adds its grain
-// contacts and its wall contacts in list order, then finishes velocity Verlet: the second half kick to t
-// (first_kick_s: half a step, or 0 when initialising), the first half kick of the next step and
-// its drift. It reads the positions and half-step velocities of every grain and writes its own
-// outputs, and the records of the pairs it evaluates.
+// The step's one pass over the grains. Each grain starts from its sum (its weight, and what
+// earlier grains have added), adds its pairs as i and its wall contacts in list order, then
+// finishes velocity Verlet: the second half kick to t (first_kick_s: half a step, or 0 when
+// initialising), the first half kick of the next step and its drift. It reads the positions and
+// half-step velocities of every grain and writes its own outputs, and the records of its pairs.
 //
 // Who evaluates a pair: each thread takes a contiguous range of grains, in order. A pair whose
 // two grains are in the same range is evaluated once, by its i (the lower index, visited
-// first), which writes the pair's record for j to read; a pair across two ranges is evaluated
-// by both grains, each for itself, from the record as the last step left it: i's new record
-// waits in the thread's list of cross writes until every thread is past its range. Both ways
-// give the same bits (mirrored arithmetic, see ContactList), so the result does not depend on
-// the thread count.
+// first), which adds j's share to j's sum; a pair across two ranges is evaluated by both grains,
+// each for itself, from the record as the last step left it: j does so before its thread
+// visits any grain, and i's new record waits in the thread's list of cross writes until every
+// thread is past its range. Both ways give the same bits (mirrored arithmetic, see
+// ContactList), and each sum takes its terms in the same order, the pairs as j by ascending i
+// and then the pairs as i, so the result does not depend on the thread count.
 //
 // Everything is held as plain pointers and values, copied into each thread, so that the loops
 // keep them in registers: the touching writes are byte stores, which may alias anything the
-// compiler would otherwise have to reload through State at every entry.
+// compiler would otherwise have to reload through State at every pair.
 struct Pass {
   struct WallNow {  // a wall where it is at this step (the gate moves)
     Vec3 lo, hi, v;
@@ -36,7 +37,11 @@ struct Pass {
   struct CrossWrite {  // a pair across two ranges, as its i left it
     std::int32_t pair;
     std::uint8_t touching;
-    ContactList::Contact contact;
+    Vec3 shear_m;
+  };
+  struct Share {  // one grain's side of a touching pair
+    Vec3 force_n, torque_nm;  // on this grain
+    Vec3 lever_torque_nm;     // (R_partner - overlap/2) n x F_t: the partner's torque is minus it
   };
 
   double dt, first_kick_s, release_m_s;
@@ -44,11 +49,11 @@ struct Pass {
   Vec3 gravity;
   ContactLaw gg, gw;
   ImageShifts shifts;
-  const std::int32_t *start, *pair;
-  const Index* partner;
-  const std::uint8_t* flags;
+  const std::int32_t *first, *second, *second_pair;
+  const Index *j_of, *second_i;
+  const std::uint8_t* image;
   std::uint8_t* touching;
-  ContactList::Contact* contact;
+  Vec3* shear;
   const std::int32_t* wall_start;
   const std::int16_t* wall_of;
   std::uint8_t* wall_touching;
@@ -56,59 +61,70 @@ struct Pass {
   const WallNow* walls;
   const Vec3 *x, *vh, *wh, *x_build;
   const double *r, *inv_m, *inv_i;
+  Vec3 *force_sum, *torque_sum;
   Vec3 *v_out, *w_out, *vh_out, *wh_out, *x_out;
 
-  // Grain p's contacts with grains; [begin, end) is this thread's range.
-  void grain_contacts(std::int64_t p, std::int64_t begin, std::int64_t end, Vec3& f, Vec3& tq,
-                      std::vector<CrossWrite>& cross) const {
-    const Vec3 xp = x[p], vp = vh[p], wp = wh[p];
-    const double rp = r[p];
-    const std::int32_t e_end = start[p + 1];
-    for (std::int32_t e = start[p]; e < e_end; ++e) {
-      const Index q = partner[e];
-      const std::int32_t k = pair[e];
-      const std::uint8_t fl = flags[e];
-      const bool second = fl & ContactList::kSecond;
-      if (second && q >= begin) {  // evaluated by q, earlier in this range
-        if (touching[k]) {
-          f -= contact[k].force_n;
-          tq -= contact[k].lever_torque_nm;
-        }
-        continue;
+  // The pair of grains p and q seen from p (flags carry kSecond when p is the pair's j), if they
+  // touch; spring is the pair's as p sees it, updated.
+  bool touch(std::int64_t p, Index q, std::uint8_t fl, Vec3& spring, Share& out) const {
+    const Vec3 d = shifts.separation(x[p], x[q], fl);
+    const double reach = r[p] + r[q];
+    const double dist2 = d.squaredNorm();
+    if (dist2 >= reach * reach) return false;  // apart: no force, and the spring is released
+    const double dist = std::sqrt(dist2);
+    const Vec3 nrm = d / dist;
+    const double overlap = reach - dist, half = 0.5 * overlap;
+    const Vec3 v_rel = vh[p] - vh[q] - ((r[p] - half) * wh[p] + (r[q] - half) * wh[q]).cross(nrm);
+    const double m_eff = 1.0 / (inv_m[p] + inv_m[q]);
+    Vec3 ft;
+    out.force_n = contact_force(gg, nrm, overlap, v_rel, m_eff, dt, spring, ft);
+    const Vec3 n_cross_ft = nrm.cross(ft);  // the same from both sides: (-n) x (-F_t)
+    out.torque_nm = -(r[p] - half) * n_cross_ft;
+    out.lever_torque_nm = (r[q] - half) * n_cross_ft;
+    return true;
+  }
+
+  // Adds to the sums of this range's grains their pairs with grains of earlier ranges, as j.
+  void pairs_from_earlier_ranges(std::int64_t begin, std::int64_t end) const {
+    for (std::int64_t p = begin; p < end; ++p)
+      for (std::int32_t e = second[p]; e < second[p + 1] && second_i[e] < begin; ++e) {
+        const std::int32_t k = second_pair[e];
+        Vec3 spring = -shear[k];  // as j sees it; i writes the record
+        Share c;
+        if (!touch(p, second_i[e], image[k] | ContactList::kSecond, spring, c)) continue;
+        force_sum[p] += c.force_n;
+        torque_sum[p] += c.torque_nm;
       }
-      const bool for_both = !second && q < end;  // q comes later in this range
-      const Vec3 d = shifts.separation(xp, x[q], fl);
-      const double reach = rp + r[q];
-      const double dist2 = d.squaredNorm();
-      if (dist2 >= reach * reach) {  // apart: no force, and the spring is released
-        if (!second && touching[k]) {
+  }
+
+  // Grain p's pairs as i; end is the end of this thread's range.
+  void grain_contacts(std::int64_t p, std::int64_t end, Vec3& f, Vec3& tq, std::vector<CrossWrite>& cross) const {
+    const std::int32_t k_end = first[p + 1];
+    for (std::int32_t k = first[p]; k < k_end; ++k) {
+      const Index q = j_of[k];
+      const bool for_both = q < end;  // q comes later in this range
+      Vec3 spring = shear[k];
+      Share c;
+      if (!touch(p, q, image[k], spring, c)) {
+        if (touching[k]) {
           if (for_both) {
             touching[k] = 0;
-            contact[k] = ContactList::Contact{};
+            shear[k].setZero();
           } else {
-            cross.push_back({k, 0, ContactList::Contact{}});
+            cross.push_back({k, 0, Vec3::Zero()});
           }
         }
         continue;
       }
-      const double dist = std::sqrt(dist2);
-      const Vec3 nrm = d / dist;
-      const double overlap = reach - dist, half = 0.5 * overlap;
-      const Vec3 v_rel = vp - vh[q] - ((rp - half) * wp + (r[q] - half) * wh[q]).cross(nrm);
-      const double m_eff = 1.0 / (inv_m[p] + inv_m[q]);
-      Vec3 ft;
-      Vec3 shear = second ? Vec3(-contact[k].shear_m) : contact[k].shear_m;  // as this grain sees it
-      const Vec3 fc = contact_force(gg, nrm, overlap, v_rel, m_eff, dt, shear, ft);
-      const Vec3 n_cross_ft = nrm.cross(ft);  // the same from both sides: (-n) x (-F_t)
-      f += fc;
-      tq -= (rp - half) * n_cross_ft;
-      if (second) continue;  // a pair across ranges, seen from j: its i writes the record
-      const ContactList::Contact c{shear, fc, (r[q] - half) * n_cross_ft};
+      f += c.force_n;
+      tq += c.torque_nm;
       if (for_both) {
+        force_sum[q] -= c.force_n;
+        torque_sum[q] -= c.lever_torque_nm;
         touching[k] = 1;
-        contact[k] = c;
+        shear[k] = spring;
       } else {
-        cross.push_back({k, 1, c});
+        cross.push_back({k, 1, spring});
       }
     }
   }
@@ -159,6 +175,13 @@ struct Pass {
   }
 };
 
+// The sums' starts between passes: each grain's weight, no torque.
+void reset_sums(const Model& model, State& s) {
+  s.force_sum_n.resize(s.size());
+  s.torque_sum_nm.assign(s.size(), Vec3::Zero());
+  for (std::size_t p = 0; p < s.size(); ++p) s.force_sum_n[p] = model.gravity_m_s2 / s.inv_mass_kg[p];
+}
+
 void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, bool release) {
   std::vector<Pass::WallNow> walls(model.walls.size());
   for (std::size_t k = 0; k < walls.size(); ++k) {
@@ -167,16 +190,18 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     walls[k].v = w.velocity_at(s.t_s);
     walls[k].active = w.active(s.t_s);
   }
+  if (s.force_sum_n.size() != s.size()) reset_sums(model, s);
   ContactList& C = s.contacts;
   WallPairList& W = s.wall_pairs;
   const bool built = s.x_at_build_m.size() == s.size();
   const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release, built,
                     model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
-                    C.start.data(), C.pair.data(), C.partner.data(), C.flags.data(), C.touching.data(),
-                    C.contact.data(),
+                    C.first.data(), C.second.data(), C.second_pair.data(), C.j.data(), C.second_i.data(),
+                    C.image.data(), C.touching.data(), C.shear_m.data(),
                     W.start.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(),
                     s.x_at_build_m.data(), s.r_m.data(), s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
+                    s.force_sum_n.data(), s.torque_sum_nm.data(),
                     s.v_m_s.data(), s.w_rad_s.data(), s.v_half_out_m_s.data(), s.w_half_out_rad_s.data(),
                     s.x_next_m.data()};
   const std::int64_t n = std::int64_t(s.size());
@@ -188,18 +213,20 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     const std::int64_t begin = n * thread / threads, end = n * (thread + 1) / threads;
     thread_local std::vector<Pass::CrossWrite> cross;  // kept from step to step: no allocation
     cross.clear();
+    pass.pairs_from_earlier_ranges(begin, end);
     for (std::int64_t p = begin; p < end; ++p) {
-      Vec3 f = pass.gravity / pass.inv_m[p];
-      Vec3 tq = Vec3::Zero();
-      pass.grain_contacts(p, begin, end, f, tq, cross);
+      Vec3 f = pass.force_sum[p], tq = pass.torque_sum[p];
+      pass.grain_contacts(p, end, f, tq, cross);
       pass.wall_contacts(p, f, tq);
       moved2 = std::max(moved2, pass.integrate(p, f, tq));
+      pass.force_sum[p] = pass.gravity / pass.inv_m[p];  // the next pass's start
+      pass.torque_sum[p].setZero();
     }
 #pragma omp barrier
     // Every j has read the records it needed: the pairs across ranges take their new state.
     for (const Pass::CrossWrite& w : cross) {
       pass.touching[w.pair] = w.touching;
-      pass.contact[w.pair] = w.contact;
+      pass.shear[w.pair] = w.shear_m;
     }
   }
   s.v_half_m_s.swap(s.v_half_out_m_s);
@@ -246,6 +273,7 @@ void initialize(const Model& model, State& s, Lists lists) {
   if (needs_rebuild(model, s, moved2_m2)) rebuild_neighbors(model, s);
   s.v_half_m_s = s.v_m_s;  // the forces of the initial state see its own velocities
   s.w_half_rad_s = s.w_rad_s;
+  reset_sums(model, s);  // the model's gravity may have changed since the last pass
   evaluate_and_integrate(model, s, 0.0, false);  // no kick to t: the state is at t already
   wall_loads(model, s);
 }

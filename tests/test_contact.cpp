@@ -24,9 +24,11 @@ Impact run_impact(const Model& m, State& s, Index a, int b_or_wall, double v_in)
   bool touched = false;
   for (int it = 0; it < 200000; ++it) {
     step(m, s);
-    const bool touching = !s.contacts.contact.empty() && s.contacts.contact[0].force_n.squaredNorm() > 0
-                              ? true
-                              : (!s.wall_pairs.force.empty() && s.wall_pairs.force[0].squaredNorm() > 0);
+    // Pushed: the force on grain 0 at t is what takes its velocity at t on to the next half
+    // step (no gravity here), and it is zero at the end of the contact while the grains may
+    // still overlap.
+    const Index g = find_grain(s, 0);
+    const bool touching = s.v_half_m_s[g] != s.v_m_s[g];
     if (touching) touched = true, ++touching_steps;
     if (touched && !touching) break;
   }
@@ -123,7 +125,7 @@ TEST_CASE("single impacts match LIGGGHTS 3.8 with its own gamma and time step", 
 }
 
 // A pair is listed under both grains. Within one thread's range of grains it is evaluated once,
-// by its i, which writes the pair's record for j; across two ranges each grain evaluates it for
+// by its i, which adds j's share to j's sum; across two ranges each grain evaluates it for
 // itself (sim/step.cpp). Both must give the same bits, so that the run does not depend on where
 // the ranges split. A damped, frictional heap of 400 grains of two sizes, periodic in x and y,
 // settling on a floor, so that springs build up and pairs cross the periodic boundary and the
@@ -161,18 +163,23 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
       const ContactList& C = s.contacts;
       const std::size_t half = s.size() / 2;  // where two threads split the grains
       std::vector<int> listed(C.pairs(), 0);
-      for (std::size_t p = 0; p < s.size(); ++p)
-        for (std::int32_t e = C.start[p]; e < C.start[p + 1]; ++e) {
-          const std::int32_t k = C.pair[e];
-          const bool second = C.flags[e] & ContactList::kSecond;
-          listed[k] += second ? 2 : 1;  // once under each of its grains
-          const ContactList::Contact& c = C.contact[k];
-          if (!C.touching[k] && !(c.shear_m.isZero(0.0) && c.force_n.isZero(0.0))) ++mismatches;
-          if (!C.touching[k] || second) continue;
-          ((p < half) == (std::size_t(C.partner[e]) < half) ? within : across) += 1;
-          periodic += (C.flags[e] & ContactList::kShiftBits) != ContactList::image_flags(0, 0);
-          with_spring += !c.shear_m.isZero(0.0);
+      for (std::size_t p = 0; p < s.size(); ++p) {
+        for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
+          listed[k] += 1;
+          if (!C.touching[k] && !C.shear_m[k].isZero(0.0)) ++mismatches;
+          if (!C.touching[k]) continue;
+          ((p < half) == (std::size_t(C.j[k]) < half) ? within : across) += 1;
+          periodic += C.image[k] != ContactList::image_flags(0, 0);
+          with_spring += !C.shear_m[k].isZero(0.0);
         }
+        for (std::int32_t e = C.second[p]; e < C.second[p + 1]; ++e) {  // listed again under j
+          const std::int32_t k = C.second_pair[e];
+          listed[k] += 2;
+          const Index i = C.second_i[e];
+          if (C.j[k] != Index(p) || k < C.first[i] || k >= C.first[i + 1]) ++mismatches;
+          if (e > C.second[p] && C.second_i[e - 1] > i) ++mismatches;  // ascending i
+        }
+      }
       for (int l : listed) mismatches += l != 3;
     }
     omp_set_num_threads(before);
