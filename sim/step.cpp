@@ -64,24 +64,31 @@ struct Pass {
   Vec3 *force_sum, *torque_sum;
   Vec3 *v_out, *w_out, *vh_out, *wh_out, *x_out;
 
-  // The pair of grains p and q seen from p (flags carry kSecond when p is the pair's j), if they
-  // touch; spring is the pair's as p sees it, updated.
-  bool touch(std::int64_t p, Index q, std::uint8_t fl, Vec3& spring, Share& out) const {
-    const Vec3 d = shifts.separation(x[p], x[q], fl);
+  // The centre of grain p minus grain q's (flags carry kSecond when p is the pair's j), and
+  // whether they overlap.
+  bool overlap(std::int64_t p, Index q, std::uint8_t fl, Vec3& d, double& dist2) const {
+    d = shifts.separation(x[p], x[q], fl);
     const double reach = r[p] + r[q];
-    const double dist2 = d.squaredNorm();
-    if (dist2 >= reach * reach) return false;  // apart: no force, and the spring is released
+    dist2 = d.squaredNorm();
+    return dist2 < reach * reach;
+  }
+
+  // The touching pair of grains p and q seen from p, at separation d; spring is the pair's as
+  // p sees it, updated. The spring is read only here, after the overlap test: most listed pairs
+  // are apart, and their springs need not travel from memory.
+  Share evaluate(std::int64_t p, Index q, const Vec3& d, double dist2, Vec3& spring) const {
     const double dist = std::sqrt(dist2);
     const Vec3 nrm = d / dist;
-    const double overlap = reach - dist, half = 0.5 * overlap;
+    const double overlap = r[p] + r[q] - dist, half = 0.5 * overlap;
     const Vec3 v_rel = vh[p] - vh[q] - ((r[p] - half) * wh[p] + (r[q] - half) * wh[q]).cross(nrm);
     const double m_eff = 1.0 / (inv_m[p] + inv_m[q]);
     Vec3 ft;
+    Share out;
     out.force_n = contact_force(gg, nrm, overlap, v_rel, m_eff, dt, spring, ft);
     const Vec3 n_cross_ft = nrm.cross(ft);  // the same from both sides: (-n) x (-F_t)
     out.torque_nm = -(r[p] - half) * n_cross_ft;
     out.lever_torque_nm = (r[q] - half) * n_cross_ft;
-    return true;
+    return out;
   }
 
   // Adds to the sums of this range's grains their pairs with grains of earlier ranges, as j.
@@ -89,9 +96,12 @@ struct Pass {
     for (std::int64_t p = begin; p < end; ++p)
       for (std::int32_t e = second[p]; e < second[p + 1] && second_i[e] < begin; ++e) {
         const std::int32_t k = second_pair[e];
+        const Index i = second_i[e];
+        Vec3 d;
+        double dist2;
+        if (!overlap(p, i, image[k] | ContactList::kSecond, d, dist2)) continue;
         Vec3 spring = -shear[k];  // as j sees it; i writes the record
-        Share c;
-        if (!touch(p, second_i[e], image[k] | ContactList::kSecond, spring, c)) continue;
+        const Share c = evaluate(p, i, d, dist2, spring);
         force_sum[p] += c.force_n;
         torque_sum[p] += c.torque_nm;
       }
@@ -103,9 +113,9 @@ struct Pass {
     for (std::int32_t k = first[p]; k < k_end; ++k) {
       const Index q = j_of[k];
       const bool for_both = q < end;  // q comes later in this range
-      Vec3 spring = shear[k];
-      Share c;
-      if (!touch(p, q, image[k], spring, c)) {
+      Vec3 d;
+      double dist2;
+      if (!overlap(p, q, image[k], d, dist2)) {
         if (touching[k]) {
           if (for_both) {
             touching[k] = 0;
@@ -116,6 +126,8 @@ struct Pass {
         }
         continue;
       }
+      Vec3 spring = shear[k];
+      const Share c = evaluate(p, q, d, dist2, spring);
       f += c.force_n;
       tq += c.torque_nm;
       if (for_both) {
