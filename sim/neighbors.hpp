@@ -15,8 +15,9 @@ bool needs_rebuild(const Model& model, const State& state, double max_displaceme
 // Wraps periodic positions, drops grains past the outlet, re-sorts and rebuilds both lists.
 void rebuild_neighbors(const Model& model, State& state);
 
-// Lists the grain pairs under each grain (state.contacts) and indexes the grain-wall pairs by
-// grain, after a rebuild or when a checkpoint restores them. A spring that is not zero marks a
+// Lays out the grain pairs for the pass (state.contacts: in pair order, and indexed by grain as
+// j) and indexes the grain-wall pairs by grain, after a rebuild or when a checkpoint restores
+// them. A spring that is not zero marks a
 // touching contact, which is released when next found apart.
 void index_contact_lists(State& state, const PairRecords& pairs);
 
