@@ -142,10 +142,9 @@ void index_contact_lists(State& s, const PairRecords& P) {
   // checkpoint give them grouped already, so the order is theirs).
   const std::size_t pairs = P.size();
   C.j.resize(pairs), C.image.resize(pairs), C.touching.resize(pairs), C.shear_m.resize(pairs);
-  std::vector<std::int32_t> at(pairs);
   std::vector<std::int32_t> fill(C.first.begin(), C.first.end() - 1);
   for (std::size_t k = 0; k < pairs; ++k) {
-    const std::int32_t a = at[k] = fill[P.i[k]]++;
+    const std::int32_t a = fill[P.i[k]]++;
     C.j[a] = P.j[k];
     C.image[a] = ContactList::image_flags(P.image_x[k], P.image_y[k]);
     C.touching[a] = !P.shear[k].isZero(0.0);

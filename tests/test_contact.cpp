@@ -24,9 +24,9 @@ Impact run_impact(const Model& m, State& s, Index a, int b_or_wall, double v_in)
   bool touched = false;
   for (int it = 0; it < 200000; ++it) {
     step(m, s);
-    // Pushed: the force on grain 0 at t is what takes its velocity at t on to the next half
-    // step (no gravity here), and it is zero at the end of the contact while the grains may
-    // still overlap.
+    // In contact while a force acts on grain 0: the force at t is what takes its velocity at t
+    // on to the next half step (there is no gravity here). The clamped law's force ends before
+    // the overlap does, so the overlap would not tell.
     const Index g = find_grain(s, 0);
     const bool touching = s.v_half_m_s[g] != s.v_m_s[g];
     if (touching) touched = true, ++touching_steps;
@@ -124,10 +124,10 @@ TEST_CASE("single impacts match LIGGGHTS 3.8 with its own gamma and time step", 
   }
 }
 
-// A pair is listed under both grains. Within one thread's range of grains it is evaluated once,
-// by its i, which adds j's share to j's sum; across two ranges each grain evaluates it for
-// itself (sim/step.cpp). Both must give the same bits, so that the run does not depend on where
-// the ranges split. A damped, frictional heap of 400 grains of two sizes, periodic in x and y,
+// A pair is kept under its i and indexed under its j. Within one thread's range of grains it is
+// evaluated once, by its i, which adds j's share to j's sum; across two ranges each grain
+// evaluates it for itself (sim/step.cpp). Both must give the same bits, so that the run does not
+// depend on where the ranges split. A damped, frictional heap of 400 grains of two sizes, periodic in x and y,
 // settling on a floor, so that springs build up and pairs cross the periodic boundary and the
 // thread boundary.
 TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][determinism]") {
