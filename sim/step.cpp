@@ -11,6 +11,10 @@
 namespace flume {
 namespace {
 
+// What a grain's force sum starts from; the one expression, so that a sum reset between passes
+// and one reset when initialising hold the same bits.
+Vec3 weight_n(const Vec3& gravity_m_s2, double inv_mass_kg) { return gravity_m_s2 / inv_mass_kg; }
+
 // The step's one pass over the grains. Each grain starts from its sum (its weight, and what
 // earlier grains have added), adds its pairs as i and its wall contacts in list order, then
 // finishes velocity Verlet: the second half kick to t (first_kick_s: half a step, or 0 when
@@ -191,7 +195,7 @@ struct Pass {
 void reset_sums(const Model& model, State& s) {
   s.force_sum_n.resize(s.size());
   s.torque_sum_nm.assign(s.size(), Vec3::Zero());
-  for (std::size_t p = 0; p < s.size(); ++p) s.force_sum_n[p] = model.gravity_m_s2 / s.inv_mass_kg[p];
+  for (std::size_t p = 0; p < s.size(); ++p) s.force_sum_n[p] = weight_n(model.gravity_m_s2, s.inv_mass_kg[p]);
 }
 
 void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, bool release) {
@@ -231,7 +235,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
       pass.grain_contacts(p, end, f, tq, cross);
       pass.wall_contacts(p, f, tq);
       moved2 = std::max(moved2, pass.integrate(p, f, tq));
-      pass.force_sum[p] = pass.gravity / pass.inv_m[p];  // the next pass's start
+      pass.force_sum[p] = weight_n(pass.gravity, pass.inv_m[p]);  // the next pass's start
       pass.torque_sum[p].setZero();
     }
 #pragma omp barrier

@@ -18,7 +18,8 @@ struct StageTimes {
 };
 
 // Builds the lists and evaluates the forces of the initial state, so the first step can kick.
-// Call it again after changing positions, velocities or the model's laws from outside.
+// Call it again after changing positions, velocities, masses, or the model's laws or gravity
+// from outside.
 // Lists::keep_while_valid keeps the lists when the grains, their radii and the skin are as they
 // were built and no grain has moved out of the lists' margin (changed velocities, say, or
 // springs): a rebuild then would find the same pairs, at the cost of a neighbour search.
