@@ -97,6 +97,7 @@ struct Pass {
 
   // Adds to the sums of this range's grains their pairs with grains of earlier ranges, as j.
   void pairs_from_earlier_ranges(std::int64_t begin, std::int64_t end) const {
+    if (begin == 0) return;  // the first range (the only one on one thread) has none: no scan
     for (std::int64_t p = begin; p < end; ++p)
       for (std::int32_t e = second[p]; e < second[p + 1] && second_i[e] < begin; ++e) {
         const std::int32_t k = second_pair[e];
