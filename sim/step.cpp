@@ -47,6 +47,23 @@ struct Pass {
     Vec3 force_n, torque_nm;  // on this grain
     Vec3 lever_torque_nm;     // (R_partner - overlap/2) n x F_t: the partner's torque is minus it
   };
+  struct Touch {  // a pair a block's overlap tests found touching, seen from its i
+    std::int32_t pair;
+    Index i, j;
+    Vec3 d;
+    double dist2;
+  };
+  // The pairs of a block of grains are taken in three sweeps: the overlap tests, the touching
+  // pairs' contact laws, then each grain's sum and integration, in grain order. The contact laws
+  // of different pairs are independent, and a sweep of nothing else lets the processor overlap
+  // their long chains of divisions and roots; the sums take their terms in the same order as
+  // a grain-by-grain loop would.
+  struct Block {
+    std::vector<Touch> touches;        // in pair order; room for every pair of the block, plus one
+    std::vector<Share> shares;         // touches[t]'s share, for its i
+    std::vector<std::int32_t> start;   // (block + 1): grain b0 + g's touches are [start[g], start[g + 1])
+  };
+  static constexpr std::int64_t kBlock = 64;  // grains
 
   double dt, first_kick_s, release_m_s;
   bool release, built;
@@ -112,36 +129,65 @@ struct Pass {
       }
   }
 
-  // Grain p's pairs as i; end is the end of this thread's range.
-  void grain_contacts(std::int64_t p, std::int64_t end, Vec3& f, Vec3& tq, std::vector<CrossWrite>& cross) const {
-    const std::int32_t k_end = first[p + 1];
-    for (std::int32_t k = first[p]; k < k_end; ++k) {
-      const Index q = j_of[k];
-      const bool for_both = q < end;  // q comes later in this range
-      Vec3 d;
-      double dist2;
-      if (!overlap(p, q, image[k], d, dist2)) {
-        if (touching[k]) {
-          if (for_both) {
+  // The overlap tests of the pairs of grains [b0, b1) as i. The touching ones go to the block's
+  // list; a pair found apart that was touching is released. end is the end of this thread's range.
+  void find_touches(std::int64_t b0, std::int64_t b1, std::int64_t end, Block& block,
+                    std::vector<CrossWrite>& cross) const {
+    const std::size_t room = std::size_t(first[b1] - first[b0]) + 1;
+    if (block.touches.size() < room) block.touches.resize(room);
+    Touch* out = block.touches.data();
+    std::int32_t count = 0;
+    for (std::int64_t p = b0; p < b1; ++p) {
+      block.start[p - b0] = count;
+      const std::int32_t k_end = first[p + 1];
+      for (std::int32_t k = first[p]; k < k_end; ++k) {
+        const Index q = j_of[k];
+        Touch& t = out[count];  // written always, kept when touching: no branch to mispredict
+        t.pair = k, t.i = Index(p), t.j = q;
+        const bool hit = overlap(p, q, image[k], t.d, t.dist2);
+        count += hit;
+        if (!hit && touching[k]) {
+          if (q < end) {  // q comes later in this range
             touching[k] = 0;
             shear[k].setZero();
           } else {
             cross.push_back({k, 0, Vec3::Zero()});
           }
         }
-        continue;
       }
-      Vec3 spring = shear[k];
-      const Share c = evaluate(p, q, d, dist2, spring);
+    }
+    block.start[b1 - b0] = count;
+  }
+
+  // The contact laws of the touching pairs of the block's first grains, as their i sees them;
+  // the springs go back to the records (across ranges, to the cross writes).
+  void evaluate_touches(std::int64_t grains, std::int64_t end, Block& block, std::vector<CrossWrite>& cross) const {
+    const std::int32_t count = block.start[grains];
+    if (block.shares.size() < std::size_t(count)) block.shares.resize(count);
+    for (std::int32_t n = 0; n < count; ++n) {
+      const Touch& t = block.touches[n];
+      Vec3 spring = shear[t.pair];
+      block.shares[n] = evaluate(t.i, t.j, t.d, t.dist2, spring);
+      if (t.j < end) {
+        touching[t.pair] = 1;
+        shear[t.pair] = spring;
+      } else {
+        cross.push_back({t.pair, 1, spring});
+      }
+    }
+  }
+
+  // Grain p's touching pairs as i (the block's g-th grain), added to its sum, and their partners'
+  // shares to theirs when the partner is in this range (end).
+  void add_touches(std::int64_t g, std::int64_t end, const Block& block, Vec3& f, Vec3& tq) const {
+    for (std::int32_t n = block.start[g]; n < block.start[g + 1]; ++n) {
+      const Share& c = block.shares[n];
+      const Index q = block.touches[n].j;
       f += c.force_n;
       tq += c.torque_nm;
-      if (for_both) {
+      if (q < end) {
         force_sum[q] -= c.force_n;
         torque_sum[q] -= c.lever_torque_nm;
-        touching[k] = 1;
-        shear[k] = spring;
-      } else {
-        cross.push_back({k, 1, spring});
       }
     }
   }
@@ -228,16 +274,24 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     const Pass pass = shared;
     const int threads = omp_get_num_threads(), thread = omp_get_thread_num();
     const std::int64_t begin = n * thread / threads, end = n * (thread + 1) / threads;
-    thread_local std::vector<Pass::CrossWrite> cross;  // kept from step to step: no allocation
+    // Kept from step to step: no allocation.
+    thread_local std::vector<Pass::CrossWrite> cross;
+    thread_local Pass::Block block;
     cross.clear();
+    block.start.resize(Pass::kBlock + 1);
     pass.pairs_from_earlier_ranges(begin, end);
-    for (std::int64_t p = begin; p < end; ++p) {
-      Vec3 f = pass.force_sum[p], tq = pass.torque_sum[p];
-      pass.grain_contacts(p, end, f, tq, cross);
-      pass.wall_contacts(p, f, tq);
-      moved2 = std::max(moved2, pass.integrate(p, f, tq));
-      pass.force_sum[p] = weight_n(pass.gravity, pass.inv_m[p]);  // the next pass's start
-      pass.torque_sum[p].setZero();
+    for (std::int64_t b0 = begin; b0 < end; b0 += Pass::kBlock) {
+      const std::int64_t b1 = std::min(end, b0 + Pass::kBlock);
+      pass.find_touches(b0, b1, end, block, cross);
+      pass.evaluate_touches(b1 - b0, end, block, cross);
+      for (std::int64_t p = b0; p < b1; ++p) {
+        Vec3 f = pass.force_sum[p], tq = pass.torque_sum[p];
+        pass.add_touches(p - b0, end, block, f, tq);
+        pass.wall_contacts(p, f, tq);
+        moved2 = std::max(moved2, pass.integrate(p, f, tq));
+        pass.force_sum[p] = weight_n(pass.gravity, pass.inv_m[p]);  // the next pass's start
+        pass.torque_sum[p].setZero();
+      }
     }
 #pragma omp barrier
     // Every j has read the records it needed: the pairs across ranges take their new state.
