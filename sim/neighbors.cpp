@@ -141,11 +141,11 @@ void index_contact_lists(State& s, const PairRecords& P) {
   // Pair order groups the pairs by i, keeping the given order within a grain (a search and a
   // checkpoint give them grouped already, so the order is theirs).
   const std::size_t pairs = P.size();
-  C.j.resize(pairs), C.image.resize(pairs), C.touching.resize(pairs), C.shear_m.resize(pairs);
+  C.i.resize(pairs), C.j.resize(pairs), C.image.resize(pairs), C.touching.resize(pairs), C.shear_m.resize(pairs);
   std::vector<std::int32_t> fill(C.first.begin(), C.first.end() - 1);
   for (std::size_t k = 0; k < pairs; ++k) {
     const std::int32_t a = fill[P.i[k]]++;
-    C.j[a] = P.j[k];
+    C.i[a] = P.i[k], C.j[a] = P.j[k];
     C.image[a] = ContactList::image_flags(P.image_x[k], P.image_y[k]);
     C.touching[a] = !P.shear[k].isZero(0.0);
     C.shear_m[a] = P.shear[k];

@@ -31,7 +31,7 @@ struct ContactList {
 
   // Per pair, in pair order:
   std::vector<std::int32_t> first;   // (n + 1): grain p's pairs as i are [first[p], first[p + 1])
-  std::vector<Index> j;
+  std::vector<Index> i, j;
   std::vector<std::uint8_t> image;     // the image flags of j seen from i (no kSecond)
   std::vector<std::uint8_t> touching;  // in contact at the last evaluation
   std::vector<Vec3> shear_m;           // tangential spring of i relative to j; zero while apart

@@ -47,21 +47,16 @@ struct Pass {
     Vec3 force_n, torque_nm;  // on this grain
     Vec3 lever_torque_nm;     // (R_partner - overlap/2) n x F_t: the partner's torque is minus it
   };
-  struct Touch {  // a pair a block's overlap tests found touching, seen from its i
-    std::int32_t pair;
-    Index i, j;
-    Vec3 d;
-    double dist2;
-  };
-  // The pairs of a block of grains are taken in three sweeps: the overlap tests, the touching
-  // pairs' contact laws, then each grain's sum and integration, in grain order. The contact laws
-  // of different pairs are independent, and a sweep of nothing else lets the processor overlap
-  // their long chains of divisions and roots; the sums take their terms in the same order as
-  // a grain-by-grain loop would.
+  // A block of grains is taken in sweeps, each one flat loop: the overlap tests of its pairs,
+  // the contact laws of the touching ones, their shares and the wall contacts added to the sums,
+  // then the integration. No sweep has an inner loop whose length changes from grain to grain
+  // (a mispredicted exit each), and the contact laws of different pairs, independent of each
+  // other, can overlap their chains of divisions and roots. Each sum still takes its terms in
+  // the order a grain-by-grain loop would.
   struct Block {
-    std::vector<Touch> touches;        // in pair order; room for every pair of the block, plus one
-    std::vector<Share> shares;         // touches[t]'s share, for its i
-    std::vector<std::int32_t> start;   // (block + 1): grain b0 + g's touches are [start[g], start[g + 1])
+    std::vector<std::int32_t> touches;  // the touching pairs, in pair order (room for all the block's, plus one)
+    std::vector<Share> shares;          // touches[n]'s share, for its i
+    std::int32_t count = 0;             // touching pairs
   };
   static constexpr std::int64_t kBlock = 64;  // grains
 
@@ -71,11 +66,12 @@ struct Pass {
   ContactLaw gg, gw;
   ImageShifts shifts;
   const std::int32_t *first, *second, *second_pair;
-  const Index *j_of, *second_i;
+  const Index *i_of, *j_of, *second_i;
   const std::uint8_t* image;
   std::uint8_t* touching;
   Vec3* shear;
   const std::int32_t* wall_start;
+  const Index* wall_p;
   const std::int16_t* wall_of;
   std::uint8_t* wall_touching;
   Vec3 *wall_shear, *wall_force;
@@ -133,58 +129,61 @@ struct Pass {
   // list; a pair found apart that was touching is released. end is the end of this thread's range.
   void find_touches(std::int64_t b0, std::int64_t b1, std::int64_t end, Block& block,
                     std::vector<CrossWrite>& cross) const {
-    const std::size_t room = std::size_t(first[b1] - first[b0]) + 1;
-    if (block.touches.size() < room) block.touches.resize(room);
-    Touch* out = block.touches.data();
+    const std::int32_t k0 = first[b0], k1 = first[b1];
+    if (block.touches.size() < std::size_t(k1 - k0) + 1) block.touches.resize(std::size_t(k1 - k0) + 1);
+    std::int32_t* out = block.touches.data();
     std::int32_t count = 0;
-    for (std::int64_t p = b0; p < b1; ++p) {
-      block.start[p - b0] = count;
-      const std::int32_t k_end = first[p + 1];
-      for (std::int32_t k = first[p]; k < k_end; ++k) {
-        const Index q = j_of[k];
-        Touch& t = out[count];  // written always, kept when touching: no branch to mispredict
-        t.pair = k, t.i = Index(p), t.j = q;
-        const bool hit = overlap(p, q, image[k], t.d, t.dist2);
-        count += hit;
-        if (!hit && touching[k]) {
-          if (q < end) {  // q comes later in this range
-            touching[k] = 0;
-            shear[k].setZero();
-          } else {
-            cross.push_back({k, 0, Vec3::Zero()});
-          }
+    for (std::int32_t k = k0; k < k1; ++k) {  // one loop over the pairs: no exit to mispredict per grain
+      const Index p = i_of[k], q = j_of[k];
+      Vec3 d;
+      double dist2;
+      const bool hit = overlap(p, q, image[k], d, dist2);
+      out[count] = k;  // written always, kept when touching: no branch to mispredict
+      count += hit;
+      if (!hit && touching[k]) {
+        if (q < end) {  // q comes later in this range
+          touching[k] = 0;
+          shear[k].setZero();
+        } else {
+          cross.push_back({k, 0, Vec3::Zero()});
         }
       }
     }
-    block.start[b1 - b0] = count;
+    block.count = count;
   }
 
-  // The contact laws of the touching pairs of the block's first grains, as their i sees them;
-  // the springs go back to the records (across ranges, to the cross writes).
-  void evaluate_touches(std::int64_t grains, std::int64_t end, Block& block, std::vector<CrossWrite>& cross) const {
-    const std::int32_t count = block.start[grains];
+  // The contact laws of the block's touching pairs, as their i sees them; the springs go back to
+  // the records (across ranges, to the cross writes).
+  void evaluate_touches(std::int64_t end, Block& block, std::vector<CrossWrite>& cross) const {
+    const std::int32_t count = block.count;
     if (block.shares.size() < std::size_t(count)) block.shares.resize(count);
     for (std::int32_t n = 0; n < count; ++n) {
-      const Touch& t = block.touches[n];
-      Vec3 spring = shear[t.pair];
-      block.shares[n] = evaluate(t.i, t.j, t.d, t.dist2, spring);
-      if (t.j < end) {
-        touching[t.pair] = 1;
-        shear[t.pair] = spring;
+      const std::int32_t k = block.touches[n];
+      const Index p = i_of[k], q = j_of[k];
+      Vec3 d;
+      double dist2;
+      overlap(p, q, image[k], d, dist2);  // as the test found it: a few operations, not 40 bytes a pair kept
+      Vec3 spring = shear[k];
+      block.shares[n] = evaluate(p, q, d, dist2, spring);
+      if (q < end) {
+        touching[k] = 1;
+        shear[k] = spring;
       } else {
-        cross.push_back({t.pair, 1, spring});
+        cross.push_back({k, 1, spring});
       }
     }
   }
 
-  // Grain p's touching pairs as i (the block's g-th grain), added to its sum, and their partners'
-  // shares to theirs when the partner is in this range (end).
-  void add_touches(std::int64_t g, std::int64_t end, const Block& block, Vec3& f, Vec3& tq) const {
-    for (std::int32_t n = block.start[g]; n < block.start[g + 1]; ++n) {
+  // The block's touching pairs, added to their i's sums, and to their j's when j is in this range
+  // (end). In pair order, so that each sum takes its terms in the order a grain-by-grain loop
+  // would: a grain's pairs as j (all from earlier grains) before its own.
+  void add_touches(std::int64_t end, const Block& block) const {
+    for (std::int32_t n = 0; n < block.count; ++n) {
       const Share& c = block.shares[n];
-      const Index q = block.touches[n].j;
-      f += c.force_n;
-      tq += c.torque_nm;
+      const std::int32_t k = block.touches[n];
+      const Index p = i_of[k], q = j_of[k];
+      force_sum[p] += c.force_n;
+      torque_sum[p] += c.torque_nm;
       if (q < end) {
         force_sum[q] -= c.force_n;
         torque_sum[q] -= c.lever_torque_nm;
@@ -192,12 +191,13 @@ struct Pass {
     }
   }
 
-  // Grain p's contacts with walls.
-  void wall_contacts(std::int64_t p, Vec3& f, Vec3& tq) const {
-    const Vec3 xp = x[p];
-    const double rp = r[p];
-    const std::int32_t k_end = wall_start[p + 1];
-    for (std::int32_t k = wall_start[p]; k < k_end; ++k) {
+  // The wall contacts of grains [b0, b1), added to their sums after their grain pairs.
+  void wall_contacts(std::int64_t b0, std::int64_t b1) const {
+    const std::int32_t k_end = wall_start[b1];
+    for (std::int32_t k = wall_start[b0]; k < k_end; ++k) {
+      const Index p = wall_p[k];
+      const Vec3 xp = x[p];
+      const double rp = r[p];
       const WallNow& w = walls[wall_of[k]];
       Vec3 nrm;
       double overlap;
@@ -215,8 +215,8 @@ struct Pass {
       Vec3 ft;
       const Vec3 fc = contact_force(gw, nrm, overlap, v_rel, 1.0 / inv_m[p], dt, wall_shear[k], ft);
       wall_force[k] = fc;
-      f += fc;
-      tq += -lever * nrm.cross(ft);
+      force_sum[p] += fc;
+      torque_sum[p] += -lever * nrm.cross(ft);
     }
   }
 
@@ -259,9 +259,9 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   const bool built = s.x_at_build_m.size() == s.size();
   const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release, built,
                     model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
-                    C.first.data(), C.second.data(), C.second_pair.data(), C.j.data(), C.second_i.data(),
+                    C.first.data(), C.second.data(), C.second_pair.data(), C.i.data(), C.j.data(), C.second_i.data(),
                     C.image.data(), C.touching.data(), C.shear_m.data(),
-                    W.start.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
+                    W.start.data(), W.p.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(),
                     s.x_at_build_m.data(), s.r_m.data(), s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
                     s.force_sum_n.data(), s.torque_sum_nm.data(),
@@ -278,17 +278,15 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     thread_local std::vector<Pass::CrossWrite> cross;
     thread_local Pass::Block block;
     cross.clear();
-    block.start.resize(Pass::kBlock + 1);
     pass.pairs_from_earlier_ranges(begin, end);
     for (std::int64_t b0 = begin; b0 < end; b0 += Pass::kBlock) {
       const std::int64_t b1 = std::min(end, b0 + Pass::kBlock);
       pass.find_touches(b0, b1, end, block, cross);
-      pass.evaluate_touches(b1 - b0, end, block, cross);
+      pass.evaluate_touches(end, block, cross);
+      pass.add_touches(end, block);
+      pass.wall_contacts(b0, b1);
       for (std::int64_t p = b0; p < b1; ++p) {
-        Vec3 f = pass.force_sum[p], tq = pass.torque_sum[p];
-        pass.add_touches(p - b0, end, block, f, tq);
-        pass.wall_contacts(p, f, tq);
-        moved2 = std::max(moved2, pass.integrate(p, f, tq));
+        moved2 = std::max(moved2, pass.integrate(p, pass.force_sum[p], pass.torque_sum[p]));
         pass.force_sum[p] = weight_n(pass.gravity, pass.inv_m[p]);  // the next pass's start
         pass.torque_sum[p].setZero();
       }
