@@ -20,6 +20,7 @@ Vec3 weight_n(const Vec3& gravity_m_s2, double inv_mass_kg) { return gravity_m_s
 // finishes velocity Verlet: the second half kick to t (first_kick_s: half a step, or 0 when
 // initialising), the first half kick of the next step and its drift. It reads the positions and
 // half-step velocities of every grain and writes its own outputs, and the records of its pairs.
+// The grains are taken a block at a time, in sweeps (see Block), to the same bits.
 //
 // Who evaluates a pair: each thread takes a contiguous range of grains, in order. A pair whose
 // two grains are in the same range is evaluated once, by its i (the lower index, visited
