@@ -170,13 +170,11 @@ void index_contact_lists(State& s, const PairRecords& P) {
 PairRecords grain_pairs(const State& s) {
   const ContactList& C = s.contacts;
   PairRecords P;
-  for (std::size_t p = 0; p + 1 < C.first.size(); ++p)
-    for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
-      P.i.push_back(Index(p)), P.j.push_back(C.j[k]);
-      P.image_x.push_back(std::int8_t(ContactList::image_x(C.image[k])));
-      P.image_y.push_back(std::int8_t(ContactList::image_y(C.image[k])));
-      P.shear.push_back(C.shear_m[k]);
-    }
+  P.i = C.i, P.j = C.j, P.shear = C.shear_m;
+  for (std::uint8_t f : C.image) {
+    P.image_x.push_back(std::int8_t(ContactList::image_x(f)));
+    P.image_y.push_back(std::int8_t(ContactList::image_y(f)));
+  }
   return P;
 }
 

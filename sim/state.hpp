@@ -11,7 +11,7 @@ namespace flume {
 // Grain pairs within the skin, each listed once (i < j in the current order) with its
 // tangential spring as i sees it: what the neighbour search finds and a checkpoint stores.
 struct PairRecords {
-  std::vector<Index> i, j;
+  std::vector<Index> i, j;  // i repeats what first says, so that the pass's overlap tests are one flat loop
   std::vector<std::int8_t> image_x, image_y;  // periodic image of j seen from i (-1, 0, 1)
   std::vector<Vec3> shear;                    // tangential spring of i relative to j [m]
   std::size_t size() const { return i.size(); }
@@ -31,7 +31,7 @@ struct ContactList {
 
   // Per pair, in pair order:
   std::vector<std::int32_t> first;   // (n + 1): grain p's pairs as i are [first[p], first[p + 1])
-  std::vector<Index> i, j;
+  std::vector<Index> i, j;  // i repeats what first says, so that the pass's overlap tests are one flat loop
   std::vector<std::uint8_t> image;     // the image flags of j seen from i (no kSecond)
   std::vector<std::uint8_t> touching;  // in contact at the last evaluation
   std::vector<Vec3> shear_m;           // tangential spring of i relative to j; zero while apart

@@ -109,6 +109,10 @@ struct Pass {
     return out;
   }
 
+  // Whether i evaluates its pair with q for both (q comes later in i's range, which ends at end)
+  // rather than for itself, q doing the same from its side.
+  static bool for_both(Index q, std::int64_t end) { return q < end; }
+
   // Adds to the sums of this range's grains their pairs with grains of earlier ranges, as j.
   void pairs_from_earlier_ranges(std::int64_t begin, std::int64_t end) const {
     if (begin == 0) return;  // the first range (the only one on one thread) has none: no scan
@@ -142,7 +146,7 @@ struct Pass {
       out[count] = k;  // written always, kept when touching: no branch to mispredict
       count += hit;
       if (!hit && touching[k]) {
-        if (q < end) {  // q comes later in this range
+        if (for_both(q, end)) {
           touching[k] = 0;
           shear[k].setZero();
         } else {
@@ -166,7 +170,7 @@ struct Pass {
       overlap(p, q, image[k], d, dist2);  // as the test found it: a few operations, not 40 bytes a pair kept
       Vec3 spring = shear[k];
       block.shares[n] = evaluate(p, q, d, dist2, spring);
-      if (q < end) {
+      if (for_both(q, end)) {
         touching[k] = 1;
         shear[k] = spring;
       } else {
@@ -185,7 +189,7 @@ struct Pass {
       const Index p = i_of[k], q = j_of[k];
       force_sum[p] += c.force_n;
       torque_sum[p] += c.torque_nm;
-      if (q < end) {
+      if (for_both(q, end)) {
         force_sum[q] -= c.force_n;
         torque_sum[q] -= c.lever_torque_nm;
       }
