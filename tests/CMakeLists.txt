@@ -28,6 +28,21 @@ add_test(NAME validation_replay_ex
          COMMAND sh -c "rm -rf ${CMAKE_CURRENT_BINARY_DIR}/replay-ex && FLUME=$<TARGET_FILE:flume> ${PROJECT_SOURCE_DIR}/tools/validate_replay EX 3 ${CMAKE_CURRENT_BINARY_DIR}/replay-ex"
          WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(validation_replay_ex PROPERTIES LABELS validation TIMEOUT 3600)
+# `flume bench dem --bed`: a bed that one run settles and saves, the next reads and steps to the
+# same final state, to the bit; a bed of another size is refused, naming the file (exit 4).
+set(FLUME_SAVED_BED [=[
+flume=$1; bed=$2; rm -f "$bed"
+hash() { "$flume" bench dem -n $1 -s 50 -r 1 --no-liggghts --json --bed "$bed" | sed -n 's/.*"state_hash": "\([0-9a-f]*\)".*/\1/p'; }
+settled=$(hash 200); [ -f "$bed" ] || { echo "FAIL: no bed saved at $bed"; exit 1; }
+read=$(hash 200); echo "settled $settled, read $read"
+[ -n "$settled" ] && [ "$settled" = "$read" ] || { echo "FAIL: the saved bed steps to another state"; exit 1; }
+out=$("$flume" bench dem -n 300 -s 50 -r 1 --no-liggghts --bed "$bed" 2>&1); rc=$?; echo "$out"
+[ "$rc" -eq 4 ] || { echo "FAIL: exit $rc for a bed of another size, expected 4"; exit 1; }
+echo "$out" | grep -q "$bed: .*another scene.*a bed of 300 grains" || { echo "FAIL: the message does not say why"; exit 1; }
+]=])
+add_test(NAME cli_bench_saved_bed
+         COMMAND sh -c "${FLUME_SAVED_BED}" saved_bed $<TARGET_FILE:flume> ${CMAKE_CURRENT_BINARY_DIR}/saved-bed.h5)
+set_tests_properties(cli_bench_saved_bed PROPERTIES LABELS cli)
 flume_test(test_photo_cell test_photo_cell.cpp)
 flume_test(test_instruments test_instruments.cpp)
 flume_test(test_replay test_replay.cpp)

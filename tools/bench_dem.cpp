@@ -14,6 +14,8 @@
 #include <regex>
 #include <sstream>
 
+#include "data/checkpoint.hpp"
+#include "data/h5.hpp"
 #include "sim/diagnostics.hpp"
 #include "sim/fill.hpp"
 #include "sim/model.hpp"
@@ -47,6 +49,14 @@ ContactSpec bench_contact(double kn) {
   return c;
 }
 
+// A number as text, to the last bit.
+std::string num(double v) {
+  std::ostringstream os;
+  os.precision(17);
+  os << v;
+  return os.str();
+}
+
 struct Bed {
   Model model;
   State state;
@@ -56,13 +66,18 @@ struct Bed {
 // A bed of 5 mm grains on a base, periodic in x and y, about 7 grains deep: a loose jittered
 // lattice dropped and settled under vertical gravity with reduced stiffness (kn 1e5, fast),
 // then quenched under the benchmark law (kn 1e8, 26 degree incline) and handed over at rest.
-Bed make_bed(int particles) {
+// With a bed_path, a bed saved there by an earlier run of as many grains is read instead, and
+// one settled here is saved there (as a checkpoint): the settling of a large bed takes minutes.
+Bed make_bed(int particles, const std::string& bed_path) {
   Bed bed;
   const double spacing = 1.03 * kDiameter;
   const int per_side = std::max(4, int(std::floor(0.2 * std::sqrt(particles / 10000.0) / spacing)));
   bed.box_m = per_side * spacing;
   Model& m = bed.model;
   m.source = "bench bed";
+  // What a saved bed is checked against: its size, and what its settling depends on.
+  m.scene_text = "bench bed of " + std::to_string(particles) + " grains, kn " + num(kKn) + ", dt " + num(kDt) + ", " +
+                 std::to_string(kQuenches) + " quenches";
   m.density_kg_m3 = kDensity;
   m.r_min_m = m.r_max_m = 0.5 * kDiameter;
   m.skin_m = 0.1 * kDiameter;
@@ -73,6 +88,26 @@ Bed make_bed(int particles) {
   base.hi = Vec3(bed.box_m + 1, bed.box_m + 1, 0);
   m.walls.push_back(base);
   m.grains = {{kDiameter, particles}};
+  // The benchmark law: kn 1e8 and the 26 degree incline.
+  auto use_bench_law = [&m] {
+    const double th = kIncline * std::numbers::pi / 180;
+    m.grain_grain = make_law(bench_contact(kKn), false);
+    m.grain_wall = make_law(bench_contact(kKn), true);
+    m.dt_s = kDt;
+    m.gravity_m_s2 = 9.81 * Vec3(std::sin(th), 0, -std::cos(th));
+  };
+  if (!bed_path.empty() && fs::exists(bed_path)) {
+    use_bench_law();
+    RunSeries none;
+    try {
+      load_checkpoint(bed_path, m, bed.state, none);
+    } catch (const h5::H5Error& e) {
+      throw h5::H5Error(std::string(e.what()) + " (--bed: a bed of " + std::to_string(particles) +
+                        " grains was asked for; remove the file or name another)");
+    }
+    initialize(m, bed.state);  // as below: the same state to the bit
+    return bed;
+  }
 
   std::vector<Vec3> x;
   Rng rng(2024);
@@ -91,11 +126,7 @@ Bed make_bed(int particles) {
   initialize(m, bed.state);
   for (int k = 0; k < 15000; ++k) step(m, bed.state);
   // The benchmark law, from rest.
-  const double th = kIncline * std::numbers::pi / 180;
-  m.grain_grain = make_law(bench_contact(kKn), false);
-  m.grain_wall = make_law(bench_contact(kKn), true);
-  m.dt_s = kDt;
-  m.gravity_m_s2 = 9.81 * Vec3(std::sin(th), 0, -std::cos(th));
+  use_bench_law();
   State& s = bed.state;
   // The soft bed's overlaps are a thousand times too deep for kn 1e8: released as they are, the
   // bed would jump apart and the timed steps would step a sparse gas. Quench it: step under the
@@ -117,6 +148,7 @@ Bed make_bed(int particles) {
   s.t_s = 0;
   s.t_at_build_s = 0;
   initialize(m, s);
+  if (!bed_path.empty()) save_checkpoint(bed_path, m, s, RunSeries{});
   return bed;
 }
 
@@ -157,13 +189,6 @@ std::string fill_template(std::string text, const std::vector<std::pair<std::str
     for (std::size_t at; (at = text.find(token)) != std::string::npos;) text.replace(at, token.size(), value);
   }
   return text;
-}
-
-std::string num(double v) {
-  std::ostringstream os;
-  os.precision(17);
-  os << v;
-  return os.str();
 }
 
 // Writes the bed as a LIGGGHTS data file and input script; returns the loop time in seconds.
@@ -219,8 +244,10 @@ double time_liggghts(const Bed& bed, int steps, int ranks, const fs::path& dir) 
 int bench_dem(const BenchDemOptions& opt) {
   if (opt.threads > 0) omp_set_num_threads(opt.threads);
   const int threads = omp_get_max_threads();
-  if (!opt.json) std::cerr << "bench dem: settling a bed of " << opt.particles << " grains...\n";
-  const Bed bed = make_bed(opt.particles);
+  if (!opt.json)
+    std::cerr << "bench dem: " << (fs::exists(opt.bed_path) ? "reading the bed " + opt.bed_path : "settling a bed")
+              << " of " << opt.particles << " grains...\n";
+  const Bed bed = make_bed(opt.particles, opt.bed_path);
   const double ps = double(bed.state.size()) * opt.steps;
   fs::path dir = fs::temp_directory_path() / ("flume-bench-" + std::to_string(getpid()));
   fs::create_directories(dir);

@@ -12,6 +12,7 @@ struct BenchDemOptions {
   int repeats = 3;          // alternating runs of each code; medians are reported
   bool liggghts = true;
   bool json = false;
+  std::string bed_path;     // a settled bed to read, or to save when it is not there yet
 };
 
 int bench_dem(const BenchDemOptions& options);
