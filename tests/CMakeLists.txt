@@ -32,9 +32,9 @@ set_tests_properties(validation_replay_ex PROPERTIES LABELS validation TIMEOUT 3
 # same final state, to the bit; a bed of another size is refused, naming the file (exit 4).
 set(FLUME_SAVED_BED [=[
 flume=$1; bed=$2; rm -f "$bed"
-hash() { "$flume" bench dem -n $1 -s 50 -r 1 --no-liggghts --json --bed "$bed" | sed -n 's/.*"state_hash": "\([0-9a-f]*\)".*/\1/p'; }
-settled=$(hash 200); [ -f "$bed" ] || { echo "FAIL: no bed saved at $bed"; exit 1; }
-read=$(hash 200); echo "settled $settled, read $read"
+final_state() { "$flume" bench dem -n $1 -s 50 -r 1 --no-liggghts --json --bed "$bed" | sed -n 's/.*"state_hash": "\([0-9a-f]*\)".*/\1/p'; }
+settled=$(final_state 200); [ -f "$bed" ] || { echo "FAIL: no bed saved at $bed"; exit 1; }
+read=$(final_state 200); echo "settled $settled, read $read"
 [ -n "$settled" ] && [ "$settled" = "$read" ] || { echo "FAIL: the saved bed steps to another state"; exit 1; }
 out=$("$flume" bench dem -n 300 -s 50 -r 1 --no-liggghts --bed "$bed" 2>&1); rc=$?; echo "$out"
 [ "$rc" -eq 4 ] || { echo "FAIL: exit $rc for a bed of another size, expected 4"; exit 1; }
