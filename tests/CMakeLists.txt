@@ -29,7 +29,8 @@ add_test(NAME validation_replay_ex
          WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(validation_replay_ex PROPERTIES LABELS validation TIMEOUT 3600)
 # `flume bench dem --bed`: a bed that one run settles and saves, the next reads and steps to the
-# same final state, to the bit; a bed of another size is refused, naming the file (exit 4).
+# same final state, to the bit; a bed of another size, or in a folder that is not there, is
+# refused, naming the file (exit 4).
 set(FLUME_SAVED_BED [=[
 flume=$1; bed=$2; rm -f "$bed"
 final_state() { "$flume" bench dem -n $1 -s 50 -r 1 --no-liggghts --json --bed "$bed" | sed -n 's/.*"state_hash": "\([0-9a-f]*\)".*/\1/p'; }
@@ -39,6 +40,9 @@ read=$(final_state 200); echo "settled $settled, read $read"
 out=$("$flume" bench dem -n 300 -s 50 -r 1 --no-liggghts --bed "$bed" 2>&1); rc=$?; echo "$out"
 [ "$rc" -eq 4 ] || { echo "FAIL: exit $rc for a bed of another size, expected 4"; exit 1; }
 echo "$out" | grep -q "$bed: .*another scene.*a bed of 300 grains" || { echo "FAIL: the message does not say why"; exit 1; }
+out=$("$flume" bench dem -n 200 --no-liggghts --bed "$bed.none/bed.h5" 2>&1); rc=$?; echo "$out"
+[ "$rc" -eq 4 ] && echo "$out" | grep -q "$bed.none/bed.h5: cannot save the bed there: .* is not a folder" ||
+  { echo "FAIL: a bed in a folder that is not there must be refused before settling (exit $rc)"; exit 1; }
 ]=])
 add_test(NAME cli_bench_saved_bed
          COMMAND sh -c "${FLUME_SAVED_BED}" saved_bed $<TARGET_FILE:flume> ${CMAKE_CURRENT_BINARY_DIR}/saved-bed.h5)

@@ -244,6 +244,11 @@ double time_liggghts(const Bed& bed, int steps, int ranks, const fs::path& dir) 
 int bench_dem(const BenchDemOptions& opt) {
   if (opt.threads > 0) omp_set_num_threads(opt.threads);
   const int threads = omp_get_max_threads();
+  if (!opt.bed_path.empty()) {  // a folder that is not there is found now, not after minutes of settling
+    const fs::path folder = fs::absolute(opt.bed_path).parent_path();
+    if (!fs::is_directory(folder))
+      throw h5::H5Error(opt.bed_path + ": cannot save the bed there: " + folder.string() + " is not a folder");
+  }
   if (!opt.json)
     std::cerr << "bench dem: " << (fs::exists(opt.bed_path) ? "reading the bed " + opt.bed_path : "settling a bed")
               << " of " << opt.particles << " grains...\n";
