@@ -12,6 +12,7 @@
 // point is R - overlap/2, for the relative velocity and the torque alike (LIGGGHTS 3.8).
 #include <cmath>
 
+#include "sim/lanes.hpp"
 #include "sim/types.hpp"
 
 namespace flume {
@@ -24,33 +25,42 @@ struct ContactLaw {
   double gamma_n_per_s = 0;   // used when fixed_gamma
   double two_zeta = 0;        // used otherwise: gamma = two_zeta * sqrt(kn / m_eff)
 
-  double gamma_per_s(double m_eff_kg) const {
-    return fixed_gamma ? gamma_n_per_s : two_zeta * std::sqrt(kn_n_per_m / m_eff_kg);
+  // S: double, or Lanes2 (sim/lanes.hpp) for two pairs at once.
+  template <class S>
+  S gamma_per_s(S m_eff_kg) const {
+    using std::sqrt;
+    return fixed_gamma ? S(gamma_n_per_s) : S(two_zeta) * sqrt(S(kn_n_per_m) / m_eff_kg);
   }
 };
 
-// One contact evaluated from the side of body i.
+// One contact evaluated from the side of body i; V is Vec3 (one contact) or Vec3x2 (two, one per
+// lane, each to the bits of one), S its number type.
 //  n        unit normal pointing from the partner towards i (the direction i is pushed)
 //  overlap  > 0 [m]
 //  v_rel    velocity of i's surface point minus the partner's, at the contact [m/s]
 //  shear    tangential spring displacement of i relative to the partner [m], updated in place
 // Returns the force on i [N]; ft_out receives its tangential part.
-inline Vec3 contact_force(const ContactLaw& law, const Vec3& n, double overlap, const Vec3& v_rel,
-                          double m_eff_kg, double dt_s, Vec3& shear, Vec3& ft_out) {
-  const double vn = v_rel.dot(n);  // > 0 while separating
-  double fn = law.kn_n_per_m * overlap - law.gamma_per_s(m_eff_kg) * m_eff_kg * vn;
-  if (fn < 0) fn = 0;  // limitForce: the contact never pulls
-  const Vec3 vt = v_rel - vn * n;
+// Always inlined: out of line, its arguments and results would go through memory at every pair.
+template <class V, class S = typename V::Scalar>
+[[gnu::always_inline]] inline V contact_force(const ContactLaw& law, const V& n, S overlap, const V& v_rel,
+                                              S m_eff_kg, double dt_s, V& shear, V& ft_out) {
+  const S vn = dot(v_rel, n);  // > 0 while separating
+  S fn = S(law.kn_n_per_m) * overlap - law.gamma_per_s(m_eff_kg) * m_eff_kg * vn;
+  fn = select(fn < S(0), S(0), fn);  // limitForce: the contact never pulls
+  const V vt = v_rel - vn * n;
   // Stretch the spring by this step's slip, then keep it in the current tangent plane
   // (a projection, as LIGGGHTS does: the length is not restored).
-  shear += vt * dt_s;
-  shear -= shear.dot(n) * n;
-  Vec3 ft = -law.kt_n_per_m * shear;
-  const double ft2 = ft.squaredNorm();
-  const double ft_max = law.friction * fn;
-  if (ft2 > ft_max * ft_max) {
-    // Sliding: the spring is shortened to the Coulomb limit (history remembers the limit).
-    const double scale = ft_max / std::sqrt(ft2);
+  shear += vt * S(dt_s);
+  shear -= dot(shear, n) * n;
+  V ft = S(-law.kt_n_per_m) * shear;
+  const S ft2 = squared_norm(ft);
+  const S ft_max = S(law.friction) * fn;
+  const auto sliding = ft2 > ft_max * ft_max;
+  if (any(sliding)) {
+    // Sliding: the spring is shortened to the Coulomb limit (history remembers the limit). A
+    // lane that sticks is scaled by 1, which leaves its bits as they are.
+    using std::sqrt;
+    const S scale = select(sliding, ft_max / sqrt(ft2), S(1));
     ft *= scale;
     shear *= scale;
   }

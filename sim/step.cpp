@@ -44,9 +44,16 @@ struct Pass {
     std::uint8_t touching;
     Vec3 shear_m;
   };
-  struct Share {  // one grain's side of a touching pair
-    Vec3 force_n, torque_nm;  // on this grain
-    Vec3 lever_torque_nm;     // (R_partner - overlap/2) n x F_t: the partner's torque is minus it
+  template <class V>
+  struct ShareOf {  // one grain's side of a touching pair (V = Vec3x2: of two pairs, one per lane)
+    V force_n, torque_nm;  // on this grain
+    V lever_torque_nm;     // (R_partner - overlap/2) n x F_t: the partner's torque is minus it
+  };
+  using Share = ShareOf<Vec3>;
+  template <class V>
+  struct GrainOf {  // what a contact law reads of a grain (V = Vec3x2: of two grains, one per lane)
+    V vh, wh;
+    typename V::Scalar r, inv_m;
   };
   // A block of grains is taken in sweeps, each one flat loop: the overlap tests of its pairs,
   // the contact laws of the touching ones, their shares and the wall contacts added to the sums,
@@ -91,21 +98,28 @@ struct Pass {
     return dist2 < reach * reach;
   }
 
+  GrainOf<Vec3> grain(Index p) const { return {vh[p], wh[p], r[p], inv_m[p]}; }
+  GrainOf<Vec3x2> grain(Index p0, Index p1) const {
+    return {pack(vh[p0], vh[p1]), pack(wh[p0], wh[p1]), Lanes2::of(r[p0], r[p1]), Lanes2::of(inv_m[p0], inv_m[p1])};
+  }
+
   // The touching pair of grains p and q seen from p, at separation d; spring is the pair's as
   // p sees it, updated. The spring is read only here, after the overlap test: most listed pairs
   // are apart, and their springs need not travel from memory.
-  Share evaluate(std::int64_t p, Index q, const Vec3& d, double dist2, Vec3& spring) const {
-    const double dist = std::sqrt(dist2);
-    const Vec3 nrm = d / dist;
-    const double overlap = r[p] + r[q] - dist, half = 0.5 * overlap;
-    const Vec3 v_rel = vh[p] - vh[q] - ((r[p] - half) * wh[p] + (r[q] - half) * wh[q]).cross(nrm);
-    const double m_eff = 1.0 / (inv_m[p] + inv_m[q]);
-    Vec3 ft;
-    Share out;
+  template <class V, class S = typename V::Scalar>
+  ShareOf<V> evaluate(const GrainOf<V>& p, const GrainOf<V>& q, const V& d, S dist2, V& spring) const {
+    using std::sqrt;
+    const S dist = sqrt(dist2);
+    const V nrm = d / dist;
+    const S overlap = p.r + q.r - dist, half = S(0.5) * overlap;
+    const V v_rel = p.vh - q.vh - ((p.r - half) * p.wh + (q.r - half) * q.wh).cross(nrm);
+    const S m_eff = S(1.0) / (p.inv_m + q.inv_m);
+    V ft;
+    ShareOf<V> out;
     out.force_n = contact_force(gg, nrm, overlap, v_rel, m_eff, dt, spring, ft);
-    const Vec3 n_cross_ft = nrm.cross(ft);  // the same from both sides: (-n) x (-F_t)
-    out.torque_nm = -(r[p] - half) * n_cross_ft;
-    out.lever_torque_nm = (r[q] - half) * n_cross_ft;
+    const V n_cross_ft = nrm.cross(ft);  // the same from both sides: (-n) x (-F_t)
+    out.torque_nm = -(p.r - half) * n_cross_ft;
+    out.lever_torque_nm = (q.r - half) * n_cross_ft;
     return out;
   }
 
@@ -124,7 +138,7 @@ struct Pass {
         double dist2;
         if (!overlap(p, i, image[k] | ContactList::kSecond, d, dist2)) continue;
         Vec3 spring = -shear[k];  // as j sees it; i writes the record
-        const Share c = evaluate(p, i, d, dist2, spring);
+        const Share c = evaluate(grain(p), grain(i), d, dist2, spring);
         force_sum[p] += c.force_n;
         torque_sum[p] += c.torque_nm;
       }
@@ -145,7 +159,10 @@ struct Pass {
       const bool hit = overlap(p, q, image[k], d, dist2);
       out[count] = k;  // written always, kept when touching: no branch to mispredict
       count += hit;
-      if (!hit && touching[k]) {
+      // Both tests taken, not one after the other: a branch on hit alone would mispredict at
+      // about one pair in eight; a release is rare, and its branch predicted.
+      const int released = int(!hit) & touching[k];  // 0 or 1
+      if (released) {
         if (for_both(q, end)) {
           touching[k] = 0;
           shear[k].setZero();
@@ -157,25 +174,42 @@ struct Pass {
     block.count = count;
   }
 
-  // The contact laws of the block's touching pairs, as their i sees them; the springs go back to
-  // the records (across ranges, to the cross writes).
+  // The contact laws of the block's touching pairs, as their i sees them, two at a time (see
+  // sim/lanes.hpp); the springs go back to the records (across ranges, to the cross writes).
   void evaluate_touches(std::int64_t end, Block& block, std::vector<CrossWrite>& cross) const {
     const std::int32_t count = block.count;
     if (block.shares.size() < std::size_t(count)) block.shares.resize(count);
-    for (std::int32_t n = 0; n < count; ++n) {
+    std::int32_t n = 0;
+    for (; n + 1 < count; n += 2) {
+      const std::int32_t k0 = block.touches[n], k1 = block.touches[n + 1];
+      const Index p0 = i_of[k0], q0 = j_of[k0], p1 = i_of[k1], q1 = j_of[k1];
+      // As the test found them: a few operations, not 40 bytes a pair kept.
+      const Vec3x2 d = pack(shifts.separation(x[p0], x[q0], image[k0]), shifts.separation(x[p1], x[q1], image[k1]));
+      Vec3x2 spring = pack(shear[k0], shear[k1]);
+      const ShareOf<Vec3x2> c = evaluate(grain(p0, p1), grain(q0, q1), d, squared_norm(d), spring);
+      for (int l = 0; l < 2; ++l) block.shares[n + l] = {lane(c.force_n, l), lane(c.torque_nm, l), lane(c.lever_torque_nm, l)};
+      keep_spring(k0, q0, end, lane(spring, 0), cross);
+      keep_spring(k1, q1, end, lane(spring, 1), cross);
+    }
+    if (n < count) {  // the odd one
       const std::int32_t k = block.touches[n];
       const Index p = i_of[k], q = j_of[k];
       Vec3 d;
       double dist2;
-      overlap(p, q, image[k], d, dist2);  // as the test found it: a few operations, not 40 bytes a pair kept
+      overlap(p, q, image[k], d, dist2);
       Vec3 spring = shear[k];
-      block.shares[n] = evaluate(p, q, d, dist2, spring);
-      if (for_both(q, end)) {
-        touching[k] = 1;
-        shear[k] = spring;
-      } else {
-        cross.push_back({k, 1, spring});
-      }
+      block.shares[n] = evaluate(grain(p), grain(q), d, dist2, spring);
+      keep_spring(k, q, end, spring, cross);
+    }
+  }
+
+  // Pair k (i's partner q) touches, with this spring as i left it.
+  void keep_spring(std::int32_t k, Index q, std::int64_t end, const Vec3& spring, std::vector<CrossWrite>& cross) const {
+    if (for_both(q, end)) {
+      touching[k] = 1;
+      shear[k] = spring;
+    } else {
+      cross.push_back({k, 1, spring});
     }
   }
 

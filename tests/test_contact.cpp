@@ -198,3 +198,54 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
   CHECK(run(1, false) == two);
   CHECK(run(3, false) == two);
 }
+
+// The engine evaluates touching pairs two at a time, one in each lane of a register
+// (sim/lanes.hpp). Each lane must give the bits the law gives for its pair alone, whatever the
+// other lane does: sticking or sliding, pressed or pulling apart (the clamp), fixed or derived
+// damping. Random contacts, each checked bit for bit against the scalar law.
+TEST_CASE("two contacts in lanes give the bits of each alone", "[contact][determinism]") {
+  Rng rng(11);
+  auto uniform_vec = [&](double scale) -> Vec3 {  // a Vec3, not an expression of a temporary
+    return scale * Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5);
+  };
+  struct Contact {
+    Vec3 n, v_rel, shear;
+    double overlap, m_eff;
+  };
+  auto random_contact = [&] {
+    Contact c;
+    c.n = uniform_vec(2.0).normalized();
+    c.v_rel = uniform_vec(rng.uniform() < 0.3 ? 5.0 : 0.05);  // now and then a fast one: the clamp
+    c.shear = uniform_vec(rng.uniform() < 0.5 ? 1e-4 : 1e-7);  // long springs slide, short ones stick
+    c.overlap = 1e-6 * rng.uniform();
+    c.m_eff = 1e-4 * (0.5 + rng.uniform());
+    return c;
+  };
+  int sliding = 0, sticking = 0, clamped = 0;
+  for (const bool fixed_gamma : {false, true}) {
+    ContactLaw law{1e8, 2.0 / 7.0 * 1e8, 0.7, fixed_gamma, 3e4, 2 * zeta_for_restitution(0.5)};
+    for (int it = 0; it < 2000; ++it) {
+      const Contact a = random_contact(), b = random_contact();
+      Vec3 shear_a = a.shear, shear_b = b.shear, ft_a, ft_b;
+      const Vec3 f_a = contact_force(law, a.n, a.overlap, a.v_rel, a.m_eff, 1e-7, shear_a, ft_a);
+      const Vec3 f_b = contact_force(law, b.n, b.overlap, b.v_rel, b.m_eff, 1e-7, shear_b, ft_b);
+      Vec3x2 shear2 = pack(a.shear, b.shear), ft2;
+      const Vec3x2 f2 = contact_force(law, pack(a.n, b.n), Lanes2::of(a.overlap, b.overlap), pack(a.v_rel, b.v_rel),
+                                      Lanes2::of(a.m_eff, b.m_eff), 1e-7, shear2, ft2);
+      const double fn_a = (f_a - ft_a).norm();
+      if (fn_a == 0) ++clamped;
+      else (ft_a.norm() > (1 - 1e-9) * law.friction * fn_a ? sliding : sticking) += 1;
+      // Bit for bit: == on doubles, and no NaN could hide a difference (NaN != NaN fails).
+      REQUIRE(lane(f2, 0) == f_a);
+      REQUIRE(lane(f2, 1) == f_b);
+      REQUIRE(lane(ft2, 0) == ft_a);
+      REQUIRE(lane(ft2, 1) == ft_b);
+      REQUIRE(lane(shear2, 0) == shear_a);
+      REQUIRE(lane(shear2, 1) == shear_b);
+    }
+  }
+  INFO("sliding " << sliding << ", sticking " << sticking << ", clamped " << clamped);
+  CHECK(sliding > 500);
+  CHECK(sticking > 500);
+  CHECK(clamped > 100);
+}
