@@ -21,6 +21,7 @@
 #include "sim/model.hpp"
 #include "sim/step.hpp"
 #include "tools/bench_util.hpp"
+#include "tools/runner.hpp"
 
 namespace flume {
 
@@ -123,8 +124,23 @@ Bed make_bed(int particles, const std::string& bed_path) {
   m.dt_s = 4e-6;
   m.gravity_m_s2 = Vec3(0, 0, -9.81);
   bed.state = make_state(m, x, std::vector<double>(x.size(), 0.5 * kDiameter));
+  // A large bed takes minutes to settle: a line every 10 s says how far it is.
+  constexpr int kSoftSteps = 15000, kSettleSteps = kSoftSteps + 10 * kQuenches;
+  const double t0 = omp_get_wtime();
+  double last_report = t0;
+  auto report = [&](int steps_done) {
+    const double now = omp_get_wtime();
+    if (now - last_report < 10) return;
+    last_report = now;
+    const double rate = steps_done / (now - t0);
+    std::cerr << "bench dem: settling, " << (100 * steps_done / kSettleSteps) << " %, ETA "
+              << hms((kSettleSteps - steps_done) / rate) << "\n";
+  };
   initialize(m, bed.state);
-  for (int k = 0; k < 15000; ++k) step(m, bed.state);
+  for (int k = 0; k < kSoftSteps; ++k) {
+    step(m, bed.state);
+    report(k + 1);
+  }
   // The benchmark law, from rest.
   use_bench_law();
   State& s = bed.state;
@@ -140,6 +156,7 @@ Bed make_bed(int particles, const std::string& bed_path) {
     stop_grains();
     initialize(m, s, Lists::keep_while_valid);  // the grains have barely moved: no search
     for (int k = 0; k < 10; ++k) step(m, s);
+    report(kSoftSteps + 10 * (q + 1));
   }
   stop_grains();
   for (auto& sh : s.contacts.shear_m) sh.setZero();

@@ -41,14 +41,14 @@ std::int64_t every_steps(double hz, double dt) {
   return hz > 0 ? std::max<std::int64_t>(1, std::llround(1.0 / (hz * dt))) : 0;
 }
 
+}  // namespace
+
 std::string hms(double s) {
   if (!std::isfinite(s) || s < 0) return "?";
   char buf[32];
   std::snprintf(buf, sizeof buf, "%d:%02d:%02d", int(s / 3600), int(s / 60) % 60, int(s) % 60);
   return buf;
 }
-
-}  // namespace
 
 std::string checkpoint_path(const std::string& output) { return output + ".ckpt"; }
 

@@ -40,6 +40,9 @@ int run_scene(const Scene& scene, const RunOptions& options);
 
 std::string checkpoint_path(const std::string& output);
 
+// A duration as h:mm:ss, for progress lines; "?" when it is not known.
+std::string hms(double seconds);
+
 // The scene `flume run` uses when none is given (data/scenes/demo.toml, compiled in).
 const std::string& default_scene_text();
 // The EX control test's scene (data/scenes/ex.toml, compiled in): a lab-size run with the lab's
