@@ -1,5 +1,5 @@
 #pragma once
-// Two contacts at once, one in each lane of an SSE2 register (x86-64-v2, the build's baseline).
+// Two contacts at once, one in each lane of an SSE2 register (in every x86-64).
 //
 // Why: the contact law of one pair is about 220 instructions, most of them one dependent chain
 // (a root, then divisions), and more than the core's reorder window holds, so touching pairs taken
@@ -9,7 +9,7 @@
 // Each operation here is the IEEE operation the scalar expression makes, and the laws are
 // written once, as templates over the number type (double and Vec3, or Lanes2 and Vec3x2), so
 // each lane holds the bits the scalar code gives. A condition becomes a mask and a select.
-#include <smmintrin.h>  // SSE4.1 blendv
+#include <emmintrin.h>  // SSE2
 
 #include "sim/types.hpp"
 
@@ -41,8 +41,8 @@ inline Lanes2 operator-(Lanes2 a) { return Lanes2(_mm_xor_pd(a.v, _mm_set1_pd(-0
 inline Lanes2 sqrt(Lanes2 a) { return Lanes2(_mm_sqrt_pd(a.v)); }
 inline Mask2 operator<(Lanes2 a, Lanes2 b) { return {_mm_cmplt_pd(a.v, b.v)}; }
 inline Mask2 operator>(Lanes2 a, Lanes2 b) { return {_mm_cmpgt_pd(a.v, b.v)}; }
-inline Lanes2 select(Mask2 m, Lanes2 if_set, Lanes2 otherwise) {
-  return Lanes2(_mm_blendv_pd(otherwise.v, if_set.v, m.bits));
+inline Lanes2 select(Mask2 m, Lanes2 if_set, Lanes2 otherwise) {  // bit by bit: exact
+  return Lanes2(_mm_or_pd(_mm_and_pd(m.bits, if_set.v), _mm_andnot_pd(m.bits, otherwise.v)));
 }
 inline bool any(Mask2 m) { return _mm_movemask_pd(m.bits) != 0; }
 
@@ -75,8 +75,9 @@ inline Vec3x2 pack(const Vec3& lane0, const Vec3& lane1) {
 }
 inline Vec3 lane(const Vec3x2& v, int k) { return Vec3(v.x().lane(k), v.y().lane(k), v.z().lane(k)); }
 
-// Dot products, in the order Eigen takes them for a Vec3 of doubles: (x + y) + z. For other
-// number types Eigen's unrolled sum takes x + (y + z), other bits, so the laws call these.
+// Dot products, in the order Eigen takes them for a Vec3 of doubles in this build, x and y in one
+// packet, then z: (x + y) + z. For other number types Eigen's unrolled sum takes x + (y + z),
+// other bits, so the laws call these (tests/test_contact.cpp checks that the orders agree).
 inline double dot(const Vec3& a, const Vec3& b) { return a.dot(b); }
 inline double squared_norm(const Vec3& a) { return a.squaredNorm(); }
 inline Lanes2 dot(const Vec3x2& a, const Vec3x2& b) { return (a.x() * b.x() + a.y() * b.y()) + a.z() * b.z(); }
