@@ -159,8 +159,9 @@ struct Pass {
       const bool hit = overlap(p, q, image[k], d, dist2);
       out[count] = k;  // written always, kept when touching: no branch to mispredict
       count += hit;
-      // Both tests taken, not one after the other: a branch on hit alone would mispredict at
-      // about one pair in eight; a release is rare, and its branch predicted.
+      // Both tests taken, not one after the other: hit holds for about one pair in eight, with
+      // no pattern, so a branch on it would often be mispredicted; a release is rare, its branch
+      // predicted.
       const int released = int(!hit) & touching[k];  // 0 or 1
       if (released) {
         if (for_both(q, end)) {
