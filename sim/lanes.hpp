@@ -30,7 +30,6 @@ struct Lanes2 {
   Lanes2& operator+=(Lanes2 b) { return *this = Lanes2(_mm_add_pd(v, b.v)); }
   Lanes2& operator-=(Lanes2 b) { return *this = Lanes2(_mm_sub_pd(v, b.v)); }
   Lanes2& operator*=(Lanes2 b) { return *this = Lanes2(_mm_mul_pd(v, b.v)); }
-  Lanes2& operator/=(Lanes2 b) { return *this = Lanes2(_mm_div_pd(v, b.v)); }
 };
 
 inline Lanes2 operator+(Lanes2 a, Lanes2 b) { return Lanes2(_mm_add_pd(a.v, b.v)); }
