@@ -1,6 +1,7 @@
 #pragma once
 // The mutable simulation state: grains (struct of arrays), contact lists with their history,
 // and the clock. Everything step() changes lives here; the Model stays untouched.
+#include <cmath>
 #include <vector>
 
 #include "sim/model.hpp"
@@ -64,6 +65,19 @@ struct WallLoads {
   double barrier_dynamic_n = 0;  // the same from grains moving at >= 0.1 m/s (the paper's F)
 };
 
+// How the pass divides the grains among its threads (step.cpp): where each thread's range
+// begins, as a fraction of the grains, (threads + 1) from 0 to 1. It schedules only: what the
+// pass computes does not depend on where the ranges split, so it is neither saved nor hashed.
+struct ThreadSplit {
+  std::vector<double> start_fraction;
+  // Where thread `thread` of `threads` begins, of n grains: as the fractions say, or evenly while
+  // they are for another thread count (the first pass, or a region given fewer threads).
+  std::int64_t begin(std::int64_t n, int thread, int threads) const {
+    if (start_fraction.size() != std::size_t(threads) + 1) return n * thread / threads;
+    return std::llround(double(n) * start_fraction[thread]);
+  }
+};
+
 struct State {
   std::int64_t step = 0;  // steps since the start of settling
   double t_s = 0;         // time since release (negative while settling)
@@ -84,6 +98,8 @@ struct State {
   // zero between passes; during a pass, the pairs that earlier grains evaluated for both add
   // their share (step.cpp). Empty until initialize().
   std::vector<Vec3> force_sum_n, torque_sum_nm;
+
+  ThreadSplit split;  // moved after each pass towards equal busy times
 
   ContactList contacts;
   WallPairList wall_pairs;

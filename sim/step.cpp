@@ -2,6 +2,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <limits>
 
 #include "sim/contact_law.hpp"
@@ -22,14 +23,15 @@ Vec3 weight_n(const Vec3& gravity_m_s2, double inv_mass_kg) { return gravity_m_s
 // half-step velocities of every grain and writes its own outputs, and the records of its pairs.
 // The grains are taken a block at a time, in sweeps (see Block), to the same bits.
 //
-// Who evaluates a pair: each thread takes a contiguous range of grains, in order. A pair whose
-// two grains are in the same range is evaluated once, by its i (the lower index, visited
-// first), which adds j's share to j's sum; a pair across two ranges is evaluated by both grains,
-// each for itself, from the record as the last step left it: j does so before its thread
-// visits any grain, and i's new record waits in the thread's list of cross writes until every
-// thread is past its range. Both ways give the same bits (mirrored arithmetic, see
-// ContactList), and each sum takes its terms in the same order, the pairs as j by ascending i
-// and then the pairs as i, so the result does not depend on the thread count.
+// Who evaluates a pair: each thread takes a contiguous range of grains, in order (State::split
+// says where the ranges meet; rebalance moves it). A pair whose two grains are in the same range
+// is evaluated once, by its i (the lower index, visited first), which adds j's share to j's sum;
+// a pair across two ranges is evaluated by both grains, each for itself, from the record as the
+// last step left it: j does so before its thread visits any grain, and i's new record waits in
+// the thread's list of cross writes until every thread is past its range. Both ways give the same
+// bits (mirrored arithmetic, see ContactList), and each sum takes its terms in the same order, the
+// pairs as j by ascending i and then the pairs as i, so the result depends neither on the thread
+// count nor on where the ranges meet.
 //
 // Everything is held as plain pointers and values, copied into each thread, so that the loops
 // keep them in registers: the touching writes are byte stores, which may alias anything the
@@ -285,6 +287,32 @@ void reset_sums(const Model& model, State& s) {
   for (std::size_t p = 0; p < s.size(); ++p) s.force_sum_n[p] = weight_n(model.gravity_m_s2, s.inv_mass_kg[p]);
 }
 
+// Moves the split of the grains among the threads towards equal busy times. An even split in
+// grains is not even in work: the grains of a range that evaluate pairs from earlier ranges again
+// (most of them across the periodic wrap) cost more, and so do the dense parts of a flow. Each
+// range's cost per grain is taken as this pass measured it, the boundaries are placed where the
+// cumulative cost divides evenly, and the split moves a quarter of the way there, so that one
+// noisy pass (time stolen from a virtual CPU) cannot throw it; each boundary stays within 0.4 of
+// an even range of its even place. The bits do not depend on the split (see Pass).
+void rebalance(ThreadSplit& split, std::int64_t n, const std::vector<double>& busy_s) {
+  const int threads = int(busy_s.size());
+  std::vector<double> start(threads + 1), cost(threads + 1, 0.0);
+  for (int k = 0; k <= threads; ++k) start[k] = double(split.begin(n, k, threads));
+  for (int k = 0; k < threads; ++k) cost[k + 1] = cost[k] + busy_s[k];
+  if (n == 0 || !(cost[threads] > 0)) return;
+  std::vector<double> fraction(threads + 1, 1.0);
+  fraction[0] = 0.0;
+  for (int b = 1; b < threads; ++b) {
+    const double goal = cost[threads] * b / threads;
+    int k = 0;  // the range in which the goal falls
+    while (k + 1 < threads && cost[k + 1] <= goal) ++k;
+    const double at = start[k] + (start[k + 1] - start[k]) * (goal - cost[k]) / busy_s[k];
+    const double even = double(b) / threads, now = start[b] / double(n);
+    fraction[b] = std::clamp(now + 0.25 * (at / double(n) - now), even - 0.4 / threads, even + 0.4 / threads);
+  }
+  split.start_fraction = fraction;
+}
+
 void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, bool release) {
   std::vector<Pass::WallNow> walls(model.walls.size());
   for (std::size_t k = 0; k < walls.size(); ++k) {
@@ -309,11 +337,15 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
                     s.x_next_m.data()};
   const std::int64_t n = std::int64_t(s.size());
   double moved2 = built ? 0.0 : std::numeric_limits<double>::infinity();
+  std::vector<double> busy_s(omp_get_max_threads(), 0.0);
+  int running = 1;
 #pragma omp parallel reduction(max : moved2)
   {
     const Pass pass = shared;
     const int threads = omp_get_num_threads(), thread = omp_get_thread_num();
-    const std::int64_t begin = n * thread / threads, end = n * (thread + 1) / threads;
+    if (thread == 0) running = threads;
+    const std::int64_t begin = s.split.begin(n, thread, threads), end = s.split.begin(n, thread + 1, threads);
+    const double start_s = omp_get_wtime();
     // Kept from step to step: no allocation.
     thread_local std::vector<Pass::CrossWrite> cross;
     thread_local Pass::Block block;
@@ -331,6 +363,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
         pass.torque_sum[p].setZero();
       }
     }
+    busy_s[thread] = omp_get_wtime() - start_s;
 #pragma omp barrier
     // Every j has read the records it needed: the pairs across ranges take their new state.
     for (const Pass::CrossWrite& w : cross) {
@@ -341,6 +374,8 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   s.v_half_m_s.swap(s.v_half_out_m_s);
   s.w_half_rad_s.swap(s.w_half_out_rad_s);
   s.next_moved2_m2 = moved2;
+  busy_s.resize(running);
+  rebalance(s.split, n, busy_s);
 }
 
 void wall_loads(const Model& model, State& s) {

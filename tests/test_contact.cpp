@@ -127,9 +127,10 @@ TEST_CASE("single impacts match LIGGGHTS 3.8 with its own gamma and time step", 
 // A pair is kept under its i and indexed under its j. Within one thread's range of grains it is
 // evaluated once, by its i, which adds j's share to j's sum; across two ranges each grain
 // evaluates it for itself (sim/step.cpp). Both must give the same bits, so that the run does not
-// depend on where the ranges split. A damped, frictional heap of 400 grains of two sizes, periodic in x and y,
-// settling on a floor, so that springs build up and pairs cross the periodic boundary and the
-// thread boundary.
+// depend on the thread count or on where the ranges meet (the pass moves that point towards equal
+// busy times; here it is also forced, step by step, to lopsided places). A damped, frictional
+// heap of 400 grains of two sizes, periodic in x and y, settling on a floor, so that springs build
+// up and pairs cross the periodic boundary and the thread boundary.
 TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][determinism]") {
   const double L = 0.06;
   Model m = bare_model(1e5, 0.5, 0.5, 0.004, 0.006, 20);
@@ -147,7 +148,7 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
     rad.push_back(k % 2 ? 0.006 : 0.004);
   }
   const int before = omp_get_max_threads();
-  auto run = [&](int threads, bool check_lists) {
+  auto run = [&](int threads, bool check_lists, bool lopsided = false) {
     omp_set_num_threads(threads);
     int running = 0;  // the ranges split where the test counts them only if this many threads run
 #pragma omp parallel
@@ -158,10 +159,11 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
     initialize(m, s);
     std::int64_t within = 0, across = 0, periodic = 0, mismatches = 0, with_spring = 0;
     for (int k = 1; k <= 6000; ++k) {
+      if (lopsided) s.split.start_fraction = {0.0, k % 3 ? 0.08 : 0.9, 1.0};
+      const std::size_t half = std::size_t(s.split.begin(std::int64_t(s.size()), 1, threads));  // where the ranges meet
       step(m, s);
       if (!check_lists || k % 200 != 0) continue;
       const ContactList& C = s.contacts;
-      const std::size_t half = s.size() / 2;  // where two threads split the grains
       std::vector<int> listed(C.pairs(), 0);
       for (std::size_t p = 0; p < s.size(); ++p) {
         for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
@@ -197,6 +199,7 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
   const std::uint64_t two = run(2, true);
   CHECK(run(1, false) == two);
   CHECK(run(3, false) == two);
+  CHECK(run(2, true, true) == two);
 }
 
 // The engine evaluates touching pairs two at a time, one in each lane of a register
