@@ -72,6 +72,7 @@ struct Model {
   std::int64_t settle_steps = 0;      // steps before release; the run starts at t = -settle_steps*dt
   std::int64_t run_steps = 0;         // steps after release
   double skin_m = 0;                  // neighbour-list margin
+  bool near_pairs_only = true;        // the pass tests only the near pairs (sim/neighbors.hpp); off: all
 
   // Procedure
   InitialKind initial = InitialKind::Container;

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "sim/walls.hpp"
 
@@ -119,7 +120,45 @@ Grid make_grid(const Model& model, const State& s) {
   return g;
 }
 
+// The near pairs: the touching ones, and those whose gap at the build was under gap_m (every pair
+// when gap_m is infinite or the build's positions are not known).
+void index_near_pairs(const Model& model, State& s, double gap_m) {
+  ContactList& C = s.contacts;
+  const std::size_t n = s.size();
+  const bool all = std::isinf(gap_m) || s.x_at_build_m.size() != n;
+  const ImageShifts shifts(model);
+  C.near_gap_m = all ? std::numeric_limits<double>::infinity() : gap_m;
+  C.near_first.resize(n + 1);
+  C.near_first[0] = 0;
+  C.near_pair.clear();
+  for (std::size_t p = 0; p < n; ++p) {
+    for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
+      const Index q = C.j[k];
+      const double reach = s.r_m[p] + s.r_m[q] + gap_m;
+      if (all || C.touching[k] ||
+          shifts.separation(s.x_at_build_m[p], s.x_at_build_m[q], C.image[k]).squaredNorm() < reach * reach)
+        C.near_pair.push_back(k);
+    }
+    C.near_first[p + 1] = std::int32_t(C.near_pair.size());
+  }
+}
+
 }  // namespace
+
+void update_near_pairs(const Model& model, State& s, double moved_m) {
+  ContactList& C = s.contacts;
+  C.moved_max_m = std::max(C.moved_max_m, moved_m);
+  // The bound holds with room for rounding (positions are known to about 1e-15 m, this is 1e-9).
+  constexpr double kRounding_m = 1e-9;
+  const bool indexed = C.near_first.size() == s.size() + 1;
+  if (indexed && (std::isinf(C.near_gap_m) || 2.0 * C.moved_max_m + kRounding_m < C.near_gap_m)) return;
+  // Twice the gap the grains need now, on a ladder of halved skins: a handful of widenings
+  // between two builds, each costing about what the tests of one pass do.
+  double gap_m = std::max(model.skin_m / 1024, 4 * kRounding_m);
+  while (gap_m < model.skin_m && gap_m < 4.0 * C.moved_max_m + kRounding_m) gap_m *= 2;
+  const bool narrower = model.near_pairs_only && gap_m < model.skin_m;
+  index_near_pairs(model, s, narrower ? gap_m : std::numeric_limits<double>::infinity());
+}
 
 ImageShifts::ImageShifts(const Model& model) {
   for (int f = 0; f <= ContactList::kShiftBits; ++f) {
@@ -165,6 +204,11 @@ void index_contact_lists(State& s, const PairRecords& P) {
   W.start.assign(n + 1, 0);
   for (std::size_t k = 0; k < W.size(); ++k) ++W.start[W.p[k] + 1];
   for (std::size_t p = 0; p < n; ++p) W.start[p + 1] += W.start[p];
+  // Where the grains have been since the build is not known here (a checkpoint read, say): the
+  // near pairs are all the pairs until update_near_pairs narrows them after a build.
+  C.near_first.clear();
+  C.near_gap_m = std::numeric_limits<double>::infinity();
+  C.moved_max_m = std::numeric_limits<double>::infinity();
 }
 
 PairRecords grain_pairs(const State& s) {
@@ -326,6 +370,8 @@ void rebuild_neighbors(const Model& model, State& s) {
   s.x_at_build_m = s.x_m;
   s.t_at_build_s = s.t_s;
   ++s.rebuilds;
+  s.contacts.moved_max_m = 0;  // the grains are where the lists were built
+  update_near_pairs(model, s, 0.0);
 }
 
 }  // namespace flume

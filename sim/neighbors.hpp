@@ -21,6 +21,15 @@ void rebuild_neighbors(const Model& model, State& state);
 // touching contact, which is released when next found apart.
 void index_contact_lists(State& state, const PairRecords& pairs);
 
+// The near pairs. A pair whose gap was g when the lists were built cannot touch while no grain is
+// g/2 from where it was then. So while the grains have moved less than the skin allows, the pass
+// tests only the pairs near enough to have touched since the build, and those touching when the
+// near pairs were chosen: a pair left out is apart and holds no spring, as its test would have
+// found, so the bits are the same. A quiet bed thus tests half its pairs (BENCHMARKS.md). Call
+// before each pass with the farthest any grain now is from where the lists were built (0 right
+// after a build); the near pairs are widened, step by step, as the grains move.
+void update_near_pairs(const Model& model, State& state, double moved_m);
+
 // The grain pairs listed once, in pair order (what index_contact_lists was given, springs as
 // they are now): for a checkpoint, and for the history a rebuild carries over.
 PairRecords grain_pairs(const State& state);

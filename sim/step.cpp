@@ -3,6 +3,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 
 #include "sim/contact_law.hpp"
@@ -75,7 +76,7 @@ struct Pass {
   Vec3 gravity;
   ContactLaw gg, gw;
   ImageShifts shifts;
-  const std::int32_t *first, *second, *second_pair;
+  const std::int32_t *second, *second_pair, *near_first, *near_pair;
   const Index *i_of, *j_of, *second_i;
   const std::uint8_t* image;
   std::uint8_t* touching;
@@ -146,15 +147,17 @@ struct Pass {
       }
   }
 
-  // The overlap tests of the pairs of grains [b0, b1) as i. The touching ones go to the block's
-  // list; a pair found apart that was touching is released. end is the end of this thread's range.
+  // The overlap tests of the near pairs of grains [b0, b1) as i (the others are apart). The
+  // touching ones go to the block's list; a pair found apart that was touching is released. end
+  // is the end of this thread's range.
   void find_touches(std::int64_t b0, std::int64_t b1, std::int64_t end, Block& block,
                     std::vector<CrossWrite>& cross) const {
-    const std::int32_t k0 = first[b0], k1 = first[b1];
-    if (block.touches.size() < std::size_t(k1 - k0) + 1) block.touches.resize(std::size_t(k1 - k0) + 1);
+    const std::int32_t a0 = near_first[b0], a1 = near_first[b1];
+    if (block.touches.size() < std::size_t(a1 - a0) + 1) block.touches.resize(std::size_t(a1 - a0) + 1);
     std::int32_t* out = block.touches.data();
     std::int32_t count = 0;
-    for (std::int32_t k = k0; k < k1; ++k) {  // one loop over the pairs: no exit to mispredict per grain
+    for (std::int32_t a = a0; a < a1; ++a) {  // one loop over the pairs: no exit to mispredict per grain
+      const std::int32_t k = near_pair[a];
       const Index p = i_of[k], q = j_of[k];
       Vec3 d;
       double dist2;
@@ -327,8 +330,8 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   const bool built = s.x_at_build_m.size() == s.size();
   const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release, built,
                     model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
-                    C.first.data(), C.second.data(), C.second_pair.data(), C.i.data(), C.j.data(), C.second_i.data(),
-                    C.image.data(), C.touching.data(), C.shear_m.data(),
+                    C.second.data(), C.second_pair.data(), C.near_first.data(), C.near_pair.data(), C.i.data(),
+                    C.j.data(), C.second_i.data(), C.image.data(), C.touching.data(), C.shear_m.data(),
                     W.start.data(), W.p.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(),
                     s.x_at_build_m.data(), s.r_m.data(), s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
@@ -415,6 +418,7 @@ void initialize(const Model& model, State& s, Lists lists) {
       moved2_m2 = std::max(moved2_m2, (s.x_m[p] - s.x_at_build_m[p]).squaredNorm());
   }
   if (needs_rebuild(model, s, moved2_m2)) rebuild_neighbors(model, s);
+  else update_near_pairs(model, s, std::sqrt(moved2_m2));
   s.v_half_m_s = s.v_m_s;  // the forces of the initial state see its own velocities
   s.w_half_rad_s = s.w_rad_s;
   reset_sums(model, s);  // the model's gravity may have changed since the last pass
@@ -428,6 +432,7 @@ void step(const Model& model, State& s, StageTimes* T) {
   s.t_s = model.time_at(s.step);
   timed(T ? &T->neighbors_s : nullptr, [&] {
     if (needs_rebuild(model, s, s.next_moved2_m2)) rebuild_neighbors(model, s);
+    else update_near_pairs(model, s, std::sqrt(s.next_moved2_m2));
   });
   const bool release = s.step == model.settle_steps && model.release_velocity_m_s != 0;
   timed(T ? &T->contacts_s : nullptr, [&] { evaluate_and_integrate(model, s, 0.5 * model.dt_s, release); });

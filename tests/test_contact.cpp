@@ -124,29 +124,43 @@ TEST_CASE("single impacts match LIGGGHTS 3.8 with its own gamma and time step", 
   }
 }
 
+// A damped, frictional heap of 400 grains of two sizes, periodic in x and y, settling on a floor
+// under a tilted gravity: springs build up, pairs cross the periodic boundary and the thread
+// boundary, and the grains go from flying about to almost at rest.
+namespace {
+struct Heap {
+  Model model;
+  std::vector<Vec3> x, v;
+  std::vector<double> r;
+  State state() const { return state_of(model, x, r, v); }
+};
+
+Heap settling_heap() {
+  const double L = 0.06;
+  Heap h{bare_model(1e5, 0.5, 0.5, 0.004, 0.006, 20), {}, {}, {}};
+  h.model.periodic = {true, true, 0.0, L, 0.0, L};
+  h.model.gravity_m_s2 = Vec3(2.0, 0.0, -9.81);
+  h.model.walls.push_back(box_wall("floor", WallRole::Base, Vec3(-1, -1, -1), Vec3(1, 1, 0)));
+  Rng rng(7);
+  for (int k = 0; k < 400; ++k) {
+    const int a = k % 5, b = (k / 5) % 5, c = k / 25;
+    h.x.push_back(Vec3((a + 0.5) * L / 5, (b + 0.5) * L / 5, 0.007 + 0.0125 * c) +
+                  0.002 * Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5));
+    h.v.push_back(0.3 * Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5));
+    h.r.push_back(k % 2 ? 0.006 : 0.004);
+  }
+  return h;
+}
+}  // namespace
+
 // A pair is kept under its i and indexed under its j. Within one thread's range of grains it is
 // evaluated once, by its i, which adds j's share to j's sum; across two ranges each grain
 // evaluates it for itself (sim/step.cpp). Both must give the same bits, so that the run does not
 // depend on the thread count or on where the ranges meet (the pass moves that point towards equal
-// busy times; here it is also forced, step by step, to lopsided places). A damped, frictional
-// heap of 400 grains of two sizes, periodic in x and y, settling on a floor, so that springs build
-// up and pairs cross the periodic boundary and the thread boundary.
+// busy times; here it is also forced, step by step, to lopsided places).
 TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][determinism]") {
-  const double L = 0.06;
-  Model m = bare_model(1e5, 0.5, 0.5, 0.004, 0.006, 20);
-  m.periodic = {true, true, 0.0, L, 0.0, L};
-  m.gravity_m_s2 = Vec3(2.0, 0.0, -9.81);
-  m.walls.push_back(box_wall("floor", WallRole::Base, Vec3(-1, -1, -1), Vec3(1, 1, 0)));
-  Rng rng(7);
-  std::vector<Vec3> x, v;
-  std::vector<double> rad;
-  for (int k = 0; k < 400; ++k) {
-    const int a = k % 5, b = (k / 5) % 5, c = k / 25;
-    x.push_back(Vec3((a + 0.5) * L / 5, (b + 0.5) * L / 5, 0.007 + 0.0125 * c) +
-                0.002 * Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5));
-    v.push_back(0.3 * Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5));
-    rad.push_back(k % 2 ? 0.006 : 0.004);
-  }
+  const Heap heap = settling_heap();
+  const Model& m = heap.model;
   const int before = omp_get_max_threads();
   auto run = [&](int threads, bool check_lists, bool lopsided = false) {
     omp_set_num_threads(threads);
@@ -155,7 +169,7 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
 #pragma omp single
     running = omp_get_num_threads();
     REQUIRE(running == threads);
-    State s = state_of(m, x, rad, v);
+    State s = heap.state();
     initialize(m, s);
     std::int64_t within = 0, across = 0, periodic = 0, mismatches = 0, with_spring = 0;
     for (int k = 1; k <= 6000; ++k) {
@@ -200,6 +214,35 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
   CHECK(run(1, false) == two);
   CHECK(run(3, false) == two);
   CHECK(run(2, true, true) == two);
+}
+
+// The pass tests only the near pairs (sim/neighbors.hpp): the pairs close enough at the last build
+// to have touched since. Twin runs of the settling heap, one with every pair tested at every pass,
+// must end with the same bits, while the other has left pairs out and widened its near pairs as
+// the grains moved.
+TEST_CASE("the near pairs leave out only pairs that are apart", "[contact][determinism]") {
+  const Heap heap = settling_heap();
+  Model every_pair = heap.model;
+  every_pair.near_pairs_only = false;
+  State near = heap.state(), all = heap.state();
+  initialize(heap.model, near);
+  initialize(every_pair, all);
+  std::int64_t listed = 0, tested = 0, widenings = 0;
+  for (int k = 1; k <= 8000; ++k) {
+    const double gap_before_m = near.contacts.near_gap_m;
+    const std::int64_t builds_before = near.rebuilds;
+    step(heap.model, near);
+    step(every_pair, all);
+    REQUIRE(all.contacts.near_pair.size() == all.contacts.pairs());
+    listed += std::int64_t(near.contacts.pairs());
+    tested += std::int64_t(near.contacts.near_pair.size());
+    widenings += near.rebuilds == builds_before && near.contacts.near_gap_m > gap_before_m;
+  }
+  INFO("pairs listed " << listed << ", tested " << tested << ", widenings " << widenings << ", builds "
+                       << near.rebuilds);
+  CHECK(state_hash(near) == state_hash(all));
+  CHECK(tested < 0.9 * double(listed));
+  CHECK(widenings > 10);
 }
 
 // The engine evaluates touching pairs two at a time, one in each lane of a register

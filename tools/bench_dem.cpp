@@ -176,7 +176,7 @@ std::size_t state_bytes(const State& s) {
   return b(s.x_m) + b(s.v_m_s) + b(s.w_rad_s) + b(s.r_m) + b(s.inv_mass_kg) + b(s.inv_inertia_kg_m2) + b(s.id) +
          b(s.v_half_m_s) + b(s.w_half_rad_s) + b(s.x_next_m) + b(s.v_half_out_m_s) + b(s.w_half_out_rad_s) +
          b(s.x_at_build_m) + b(s.force_sum_n) + b(s.torque_sum_nm) + b(C.first) + b(C.i) + b(C.j) + b(C.image) + b(C.touching) + b(C.shear_m) +
-         b(C.second) + b(C.second_i) + b(C.second_pair) + b(W.p) + b(W.wall) +
+         b(C.second) + b(C.second_i) + b(C.second_pair) + b(C.near_first) + b(C.near_pair) + b(W.p) + b(W.wall) +
          b(W.shear) + b(W.force) + b(W.touching) + b(W.start);
 }
 
@@ -184,7 +184,8 @@ struct EngineRun {
   double seconds;
   StageTimes stages;
   std::uint64_t hash;  // of the final state: an optimisation that changes no physics keeps it
-  double candidates_per_grain, touching_per_grain;  // grain pairs in the list, and in contact, at the end
+  // Grain pairs per grain at the end: in the list, tested (the near ones), in contact.
+  double candidates_per_grain, near_per_grain, touching_per_grain;
 };
 
 EngineRun time_engine(const Bed& bed, int steps) {
@@ -197,7 +198,7 @@ EngineRun time_engine(const Bed& bed, int steps) {
   std::size_t touching = 0;
   for (std::uint8_t t : C.touching) touching += t;
   const double n = double(s.size());
-  return {seconds, T, state_hash(s), double(C.pairs()) / n, double(touching) / n};
+  return {seconds, T, state_hash(s), double(C.pairs()) / n, double(C.near_pair.size()) / n, double(touching) / n};
 }
 
 std::string fill_template(std::string text, const std::vector<std::pair<std::string, std::string>>& values) {
@@ -295,10 +296,11 @@ int bench_dem(const BenchDemOptions& opt) {
         "{\"engine_particle_steps_per_s\": %.6g, \"liggghts_particle_steps_per_s\": %.6g, \"ratio\": %.4g, "
         "\"threads\": %d, \"particles\": %zu, \"steps\": %d, \"repeats\": %d, \"bytes_per_particle\": %.0f, "
         "\"stage_fraction\": {\"neighbors\": %.3f, \"contacts\": %.3f, \"loads\": %.3f}, "
-        "\"candidate_pairs_per_grain\": %.3f, \"touching_pairs_per_grain\": %.3f, \"state_hash\": \"%016llx\"}\n",
+        "\"candidate_pairs_per_grain\": %.3f, \"near_pairs_per_grain\": %.3f, \"touching_pairs_per_grain\": %.3f, "
+        "\"state_hash\": \"%016llx\"}\n",
         engine, lig, lig > 0 ? engine / lig : 0.0, threads, bed.state.size(), opt.steps, opt.repeats, bytes,
         stages.neighbors_s / tot, stages.contacts_s / tot, stages.loads_s / tot, last.candidates_per_grain,
-        last.touching_per_grain, static_cast<unsigned long long>(last.hash));
+        last.near_per_grain, last.touching_per_grain, static_cast<unsigned long long>(last.hash));
   } else {
     std::printf("particles %zu, steps %d, threads/ranks %d, repeats %d (medians)\n", bed.state.size(), opt.steps,
                 threads, opt.repeats);
@@ -306,8 +308,8 @@ int bench_dem(const BenchDemOptions& opt) {
     if (opt.liggghts)
       std::printf("  LIGGGHTS    %8.2f M particle-steps/s\n  ratio       %8.2f\n", lig * 1e-6, engine / lig);
     std::printf("  memory      %8.0f bytes per particle (engine state)\n", bytes);
-    std::printf("  pairs       %8.2f candidates and %.2f in contact per grain (at the end)\n",
-                last.candidates_per_grain, last.touching_per_grain);
+    std::printf("  pairs       %8.2f candidates, %.2f near (tested) and %.2f in contact per grain (at the end)\n",
+                last.candidates_per_grain, last.near_per_grain, last.touching_per_grain);
     std::printf("  final state %016llx (hash: any thread count gives it; a change of physics changes it)\n",
                 static_cast<unsigned long long>(last.hash));
     std::printf("  stages: neighbours %.1f %%, contacts and integration %.1f %%, wall loads %.1f %%\n",
