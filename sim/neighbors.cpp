@@ -151,7 +151,9 @@ void update_near_pairs(const Model& model, State& s, double moved_m) {
   // The bound holds with room for rounding (positions are known to about 1e-15 m, this is 1e-9).
   constexpr double kRounding_m = 1e-9;
   const bool indexed = C.near_first.size() == s.size() + 1;
-  if (indexed && (std::isinf(C.near_gap_m) || 2.0 * C.moved_max_m + kRounding_m < C.near_gap_m)) return;
+  const bool holds =
+      std::isinf(C.near_gap_m) || (model.near_pairs_only && 2.0 * C.moved_max_m + kRounding_m < C.near_gap_m);
+  if (indexed && holds) return;
   // Twice the gap the grains need now, on a ladder of halved skins: a handful of widenings
   // between two builds, each costing about what the tests of one pass do.
   double gap_m = std::max(model.skin_m / 1024, 4 * kRounding_m);

@@ -44,7 +44,7 @@ struct ContactList {
   std::vector<std::int32_t> near_first;  // (n + 1): grain p's are [near_first[p], near_first[p + 1])
   std::vector<std::int32_t> near_pair;   // the pair
   double near_gap_m = 0;   // near: the pairs whose gap at the build was under this, and the touching ones
-  double moved_max_m = 0;  // the farthest any grain has been from where the lists were built, at a pass
+  double moved_max_m = 0;  // the farthest any grain has been from the lists' build, at a pass (inf: unknown)
   std::size_t pairs() const { return j.size(); }
 
   static std::uint8_t image_flags(int image_x, int image_y) { return std::uint8_t((image_x + 1) | ((image_y + 1) << 2)); }

@@ -32,7 +32,9 @@ Vec3 weight_n(const Vec3& gravity_m_s2, double inv_mass_kg) { return gravity_m_s
 // the thread's list of cross writes until every thread is past its range. Both ways give the same
 // bits (mirrored arithmetic, see ContactList), and each sum takes its terms in the same order, the
 // pairs as j by ascending i and then the pairs as i, so the result depends neither on the thread
-// count nor on where the ranges meet.
+// count nor on where the ranges meet. Grain i tests only its near pairs (sim/neighbors.hpp), j
+// every pair it shares with an earlier range: a pair i leaves out is apart, and j, computing the
+// exact mirror of i's separation, finds it apart too.
 //
 // Everything is held as plain pointers and values, copied into each thread, so that the loops
 // keep them in registers: the touching writes are byte stores, which may alias anything the
