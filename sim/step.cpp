@@ -292,32 +292,6 @@ void reset_sums(const Model& model, State& s) {
   for (std::size_t p = 0; p < s.size(); ++p) s.force_sum_n[p] = weight_n(model.gravity_m_s2, s.inv_mass_kg[p]);
 }
 
-// Moves the split of the grains among the threads towards equal busy times. An even split in
-// grains is not even in work: the grains of a range that evaluate pairs from earlier ranges again
-// (most of them across the periodic wrap) cost more, and so do the dense parts of a flow. Each
-// range's cost per grain is taken as this pass measured it, the boundaries are placed where the
-// cumulative cost divides evenly, and the split moves a quarter of the way there, so that one
-// noisy pass (time stolen from a virtual CPU) cannot throw it; each boundary stays within 0.4 of
-// an even range of its even place. The bits do not depend on the split (see Pass).
-void rebalance(ThreadSplit& split, std::int64_t n, const std::vector<double>& busy_s) {
-  const int threads = int(busy_s.size());
-  std::vector<double> start(threads + 1), cost(threads + 1, 0.0);
-  for (int k = 0; k <= threads; ++k) start[k] = double(split.begin(n, k, threads));
-  for (int k = 0; k < threads; ++k) cost[k + 1] = cost[k] + busy_s[k];
-  if (n == 0 || !(cost[threads] > 0)) return;
-  std::vector<double> fraction(threads + 1, 1.0);
-  fraction[0] = 0.0;
-  for (int b = 1; b < threads; ++b) {
-    const double goal = cost[threads] * b / threads;
-    int k = 0;  // the range in which the goal falls
-    while (k + 1 < threads && cost[k + 1] <= goal) ++k;
-    const double at = start[k] + (start[k + 1] - start[k]) * (goal - cost[k]) / busy_s[k];
-    const double even = double(b) / threads, now = start[b] / double(n);
-    fraction[b] = std::clamp(now + 0.25 * (at / double(n) - now), even - 0.4 / threads, even + 0.4 / threads);
-  }
-  split.start_fraction = fraction;
-}
-
 void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, bool release) {
   std::vector<Pass::WallNow> walls(model.walls.size());
   for (std::size_t k = 0; k < walls.size(); ++k) {
@@ -411,6 +385,25 @@ void timed(double* acc, F&& f) {
 }
 
 }  // namespace
+
+void rebalance(ThreadSplit& split, std::int64_t n, const std::vector<double>& busy_s) {
+  const int threads = int(busy_s.size());
+  std::vector<double> start(threads + 1), cost(threads + 1, 0.0);
+  for (int k = 0; k <= threads; ++k) start[k] = double(split.begin(n, k, threads));
+  for (int k = 0; k < threads; ++k) cost[k + 1] = cost[k] + busy_s[k];
+  if (n == 0 || !(cost[threads] > 0)) return;
+  std::vector<double> fraction(threads + 1, 1.0);
+  fraction[0] = 0.0;
+  for (int b = 1; b < threads; ++b) {
+    const double goal = cost[threads] * b / threads;
+    int k = 0;  // the range in which the goal falls
+    while (k + 1 < threads && cost[k + 1] <= goal) ++k;
+    const double at = start[k] + (start[k + 1] - start[k]) * (goal - cost[k]) / busy_s[k];
+    const double even = double(b) / threads, now = start[b] / double(n);
+    fraction[b] = std::clamp(now + 0.25 * (at / double(n) - now), even - 0.4 / threads, even + 0.4 / threads);
+  }
+  split.start_fraction = fraction;
+}
 
 void initialize(const Model& model, State& s, Lists lists) {
   double moved2_m2 = std::numeric_limits<double>::infinity();

@@ -4,6 +4,8 @@
 // moved too far, then one pass over the grains evaluates the contacts and integrates (second
 // half kick to t, first half kick and drift of the next step), and the wall loads are summed.
 // After step() x_m, v_m_s and w_rad_s are synchronous (positions and velocities at t_s).
+#include <vector>
+
 #include "sim/model.hpp"
 #include "sim/state.hpp"
 
@@ -29,5 +31,15 @@ void initialize(const Model& model, State& state, Lists lists = Lists::rebuild);
 // Advances the state by model.dt_s. Applies the model's release (block velocity) when the step
 // reaches t = 0. Pass times to accumulate per-stage wall-clock time.
 void step(const Model& model, State& state, StageTimes* times = nullptr);
+
+// Moves the split of the grains among the threads towards equal busy times. An even split in
+// grains is not even in work: the grains of a range that evaluate pairs from earlier ranges again
+// (most of them across the periodic wrap) cost more, and so do the dense parts of a flow. Each
+// range's cost per grain is taken as this pass measured it, the boundaries are placed where the
+// cumulative cost divides evenly, and the split moves a quarter of the way there, so that one
+// noisy pass (time stolen from a virtual CPU) cannot throw it; each boundary stays within 0.4 of
+// an even range of its even place. The bits do not depend on the split (see Pass in step.cpp).
+// busy_s: each thread's time in the pass just made. step() calls it; it is here for its test.
+void rebalance(ThreadSplit& split, std::int64_t n, const std::vector<double>& busy_s);
 
 }  // namespace flume

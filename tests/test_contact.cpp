@@ -216,6 +216,38 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
   CHECK(run(2, true, true) == two);
 }
 
+// The split follows the threads' busy times: each range's cost per grain as measured, the
+// boundary where the cost divides evenly, a quarter of the way there, within 0.4 of an even range.
+TEST_CASE("the threads' split moves towards equal busy times", "[determinism]") {
+  ThreadSplit split;
+  const std::int64_t n = 1600;
+  rebalance(split, n, {1.0, 1.0});  // the first pass: an even split, evenly busy
+  REQUIRE(split.start_fraction.size() == 3);
+  CHECK(split.begin(n, 1, 2) == 800);
+  // Twice the cost per grain in the second half: the cost divides evenly at 5/8 of the grains
+  // (800 + 800 * (1.5 - 1) / 2 = 1000), and the split moves a quarter of the way there.
+  rebalance(split, n, {1.0, 2.0});
+  CHECK(split.start_fraction[1] == Approx(0.5 + 0.25 * (0.625 - 0.5)));
+  CHECK(split.begin(n, 1, 2) == 850);
+  for (int k = 0; k < 200; ++k) {  // the same costs per grain, measured on each new split
+    const double first = double(split.begin(n, 1, 2)), second = double(n) - first;
+    rebalance(split, n, {1.0 * first, 2.0 * second});
+  }
+  CHECK(split.start_fraction[1] == Approx(2.0 / 3.0).margin(1e-3));  // equal busy: 2/3 * 1 = 1/3 * 2
+  for (int k = 0; k < 200; ++k) {  // the first half a million times dearer: held 0.4 of an even range off
+    const double first = double(split.begin(n, 1, 2)), second = double(n) - first;
+    rebalance(split, n, {5e5 * first, 1.0 * second});
+  }
+  CHECK(split.start_fraction[1] == Approx(0.5 - 0.2));
+  // Three threads, the middle one idle: it is given more grains, until both boundaries are held.
+  ThreadSplit three;
+  for (int k = 0; k < 50; ++k) rebalance(three, n, {5.0, 1e-3, 5.0});
+  CHECK(three.begin(n, 0, 3) == 0);
+  CHECK(three.begin(n, 3, 3) == n);
+  CHECK(three.start_fraction[1] == Approx(1.0 / 3 - 0.4 / 3));
+  CHECK(three.start_fraction[2] == Approx(2.0 / 3 + 0.4 / 3));
+}
+
 // The pass tests only the near pairs (sim/neighbors.hpp): the pairs close enough at the last build
 // to have touched since. Twin runs of the settling heap, one with every pair tested at every pass,
 // must end with the same bits, while the other has left pairs out and widened its near pairs as
