@@ -11,7 +11,7 @@ namespace flume {
 namespace {
 
 // 2: the one-pass engine's state (half-step velocities, drifted positions), session 4.
-constexpr std::int64_t kFormat = 2;
+constexpr std::int64_t kFormat = 3;
 
 template <class T>
 std::vector<std::int64_t> widen(const std::vector<T>& v) {
@@ -32,7 +32,7 @@ void check_consistent(const std::string& path, const Model& model, const State& 
                       std::size_t pair_springs, std::size_t wall_springs) {
   const std::int64_t n = std::int64_t(s.x_m.size());
   auto fail = [&](const std::string& what) { throw h5::H5Error(path + ": damaged checkpoint: " + what); };
-  for (std::size_t len : {s.v_m_s.size(), s.w_rad_s.size(), s.v_half_m_s.size(), s.w_half_rad_s.size(),
+  for (std::size_t len : {s.v_half_prev_m_s.size(), s.w_half_prev_rad_s.size(), s.v_half_m_s.size(), s.w_half_rad_s.size(),
                           s.x_next_m.size(), s.r_m.size(), s.inv_mass_kg.size(), s.inv_inertia_kg_m2.size(),
                           s.id.size(), s.x_at_build_m.size()})
     if (std::int64_t(len) != n) fail("the grain arrays differ in length");
@@ -124,8 +124,9 @@ void save_checkpoint(const std::string& path, const Model& model, const State& s
     r.attr("removed", s.removed);
     h5::Group g = r.group("grains");
     g.write("x_m", s.x_m);
-    g.write("v_m_s", s.v_m_s);
-    g.write("w_rad_s", s.w_rad_s);
+    g.write("v_half_prev_m_s", s.v_half_prev_m_s);
+    g.write("w_half_prev_rad_s", s.w_half_prev_rad_s);
+    r.attr("kick_share", s.kick_share);
     g.write("v_half_m_s", s.v_half_m_s);
     g.write("w_half_rad_s", s.w_half_rad_s);
     g.write("x_next_m", s.x_next_m);
@@ -169,13 +170,13 @@ void load_checkpoint(const std::string& path, const Model& model, State& s, RunS
   s.removed = r.attr_int("removed");
   h5::Group g = r.open_group("grains");
   s.x_m = g.read_vec3("x_m");
-  s.v_m_s = g.read_vec3("v_m_s");
-  s.w_rad_s = g.read_vec3("w_rad_s");
+  s.v_half_prev_m_s = g.read_vec3("v_half_prev_m_s");
+  s.w_half_prev_rad_s = g.read_vec3("w_half_prev_rad_s");
+  s.kick_share = r.attr_double("kick_share");
   s.v_half_m_s = g.read_vec3("v_half_m_s");
   s.w_half_rad_s = g.read_vec3("w_half_rad_s");
   s.x_next_m = g.read_vec3("x_next_m");
   s.next_moved2_m2 = r.attr_double("next_moved2_m2");
-  s.v_half_out_m_s.resize(s.x_m.size()), s.w_half_out_rad_s.resize(s.x_m.size());
   s.r_m = g.read_doubles("r_m");
   s.inv_mass_kg = g.read_doubles("inv_mass_kg");
   s.inv_inertia_kg_m2 = g.read_doubles("inv_inertia_kg_m2");

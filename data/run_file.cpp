@@ -61,8 +61,8 @@ void RunWriter::snapshot(const State& s) {
   g.attr("time_s", s.t_s);
   g.attr("step", s.step);
   g.write("position_m", s.x_m);
-  g.write("velocity_m_s", s.v_m_s);
-  g.write("angular_velocity_rad_s", s.w_rad_s);
+  g.write("velocity_m_s", s.velocities_m_s());
+  g.write("angular_velocity_rad_s", s.angular_velocities_rad_s());
   g.write("radius_m", s.r_m);
   g.write("id", s.id);
   file_.flush();

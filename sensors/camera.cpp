@@ -480,7 +480,7 @@ void CameraRenderer::render(const State& state, std::int64_t frame_index, std::u
       const Vec3 c = rotation_ * state.x_m[first + j] + translation_m_;
       bx[j] = float(c.x()), by[j] = float(c.y()), bz[j] = float(c.z());
       br[j] = float(state.r_m[first + j]);
-      bs2[j] = float(state.v_m_s[first + j].squaredNorm());
+      bs2[j] = float(state.velocity_m_s(Index(first + j)).squaredNorm());
     }
     for (std::size_t j = 0; j < count; ++j) {
       const float z = bz[j], inv_z = 1.0f / z, x = bx[j] * inv_z, y = by[j] * inv_z, rho = br[j] * inv_z;
@@ -563,7 +563,7 @@ void CameraRenderer::render(const State& state, std::int64_t frame_index, std::u
     // The sphere's image: the disc of radius rho (= r/Z) around the centre through the lens
     // Jacobian, M = J rho, grown to the smallest footprint if need be.
     const std::size_t p = std::size_t(g.p);
-    const Vec3 vc = rotation_ * state.v_m_s[p];
+    const Vec3 vc = rotation_ * state.velocity_m_s(Index(p));
     const double dx_dt = (vc.x() - g.x * vc.z()) * g.inv_z_m, dy_dt = (vc.y() - g.y * vc.z()) * g.inv_z_m;
     const double rho = g.rho;
     const double m00 = d.j00 * rho, m01 = d.j01 * rho, m10 = d.j10 * rho, m11 = d.j11 * rho;

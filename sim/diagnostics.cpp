@@ -13,8 +13,8 @@ Energy energy(const Model& model, const State& s) {
   Energy e;
   for (std::size_t p = 0; p < s.size(); ++p) {
     const double m = s.mass_kg(Index(p));
-    e.translational_j += 0.5 * m * s.v_m_s[p].squaredNorm();
-    e.rotational_j += 0.5 / s.inv_inertia_kg_m2[p] * s.w_rad_s[p].squaredNorm();
+    e.translational_j += 0.5 * m * s.velocity_m_s(Index(p)).squaredNorm();
+    e.rotational_j += 0.5 / s.inv_inertia_kg_m2[p] * s.angular_velocity_rad_s(Index(p)).squaredNorm();
     e.potential_j -= m * model.gravity_m_s2.dot(s.x_m[p]);
   }
   const ContactList& C = s.contacts;
@@ -43,14 +43,21 @@ Energy energy(const Model& model, const State& s) {
 std::string divergence(const Model& model, const State& s) {
   // No granular flow in a lab flume comes near 100 m/s; a grain this fast is a blown-up step.
   constexpr double runaway_speed_m_s = 100.0;
-  for (std::size_t p = 0; p < s.size(); ++p) {
+  // The message is made only for a grain that fails: a stream per grain would cost more than the
+  // checks.
+  auto grain = [&](std::size_t p) {
     std::ostringstream os;
     os << "grain " << s.id[p] << " at t = " << s.t_s << " s: ";
-    if (!s.x_m[p].allFinite() || !s.v_m_s[p].allFinite() || !s.w_rad_s[p].allFinite())
-      return os.str() + "position or velocity is not a number";
-    const double speed = s.v_m_s[p].norm();
+    return os.str();
+  };
+  for (std::size_t p = 0; p < s.size(); ++p) {
+    const Vec3 v = s.velocity_m_s(Index(p));
+    if (!s.x_m[p].allFinite() || !v.allFinite() || !s.angular_velocity_rad_s(Index(p)).allFinite())
+      return grain(p) + "position or velocity is not a number";
+    const double speed = v.norm();
     if (speed > runaway_speed_m_s) {
-      os << "runaway speed " << speed << " m/s (energy is growing; is the time step too large?)";
+      std::ostringstream os;
+      os << grain(p) << "runaway speed " << speed << " m/s (energy is growing; is the time step too large?)";
       return os.str();
     }
     // A centre that lies deeper than its radius inside a solid wall has gone through it.
@@ -60,10 +67,8 @@ std::string divergence(const Model& model, const State& s) {
       wall_box_at(w, s.t_s, lo, hi);
       const Vec3 inner_lo = lo.array() + s.r_m[p], inner_hi = hi.array() - s.r_m[p];
       if ((inner_lo.array() < inner_hi.array()).all() && (s.x_m[p].array() > inner_lo.array()).all() &&
-          (s.x_m[p].array() < inner_hi.array()).all()) {
-        os << "went through the wall '" << w.name << "'";
-        return os.str();
-      }
+          (s.x_m[p].array() < inner_hi.array()).all())
+        return grain(p) + "went through the wall '" + w.name + "'";
     }
   }
   return "";
@@ -78,8 +83,9 @@ std::uint64_t state_hash(const State& s) {
   for (std::size_t p = 0; p < s.size(); ++p) {
     mix(&s.id[p], sizeof(GrainId));
     mix(s.x_m[p].data(), 3 * sizeof(double));
-    mix(s.v_m_s[p].data(), 3 * sizeof(double));
-    mix(s.w_rad_s[p].data(), 3 * sizeof(double));
+    const Vec3 v = s.velocity_m_s(Index(p)), w = s.angular_velocity_rad_s(Index(p));
+    mix(v.data(), 3 * sizeof(double));
+    mix(w.data(), 3 * sizeof(double));
   }
   return h;
 }

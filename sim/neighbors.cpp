@@ -66,15 +66,16 @@ void permute(std::vector<T>& v, const std::vector<Index>& order) {
 }
 
 // Reorders (or, with fewer indices, filters) every per-grain array: row k <- row order[k].
-// The integrator's scratch (x_next_m, the half-step outputs) holds nothing yet and is only resized;
-// the sums' starts move with their grains once the pass has made them.
+// The next drift (x_next_m) is not made yet and is only resized; the earlier half step moves with
+// its grains, as the velocities at t are read from it; the sums' starts move once the pass has
+// made them.
 void permute_grains(State& s, const std::vector<Index>& order) {
   const std::size_t n = s.size();
-  permute(s.x_m, order), permute(s.v_m_s, order), permute(s.w_rad_s, order);
-  permute(s.v_half_m_s, order), permute(s.w_half_rad_s, order);
+  permute(s.x_m, order), permute(s.v_half_m_s, order), permute(s.w_half_rad_s, order);
+  permute(s.v_half_prev_m_s, order), permute(s.w_half_prev_rad_s, order);
   permute(s.r_m, order), permute(s.inv_mass_kg, order), permute(s.inv_inertia_kg_m2, order), permute(s.id, order);
   if (s.force_sum_n.size() == n) permute(s.force_sum_n, order), permute(s.torque_sum_nm, order);
-  s.x_next_m.resize(order.size()), s.v_half_out_m_s.resize(order.size()), s.w_half_out_rad_s.resize(order.size());
+  s.x_next_m.resize(order.size());
 }
 
 struct Grid {

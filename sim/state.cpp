@@ -11,11 +11,10 @@ State make_state(const Model& model, const std::vector<Vec3>& x_m, const std::ve
   const std::size_t n = x_m.size();
   s.x_m = x_m;
   s.r_m = r_m;
-  s.v_m_s.assign(n, Vec3::Zero());
-  s.w_rad_s.assign(n, Vec3::Zero());
-  // Until initialize() evaluates the forces, the integrator's state is the state itself.
-  s.v_half_m_s = s.v_m_s, s.w_half_rad_s = s.w_rad_s, s.x_next_m = s.x_m;
-  s.v_half_out_m_s.resize(n), s.w_half_out_rad_s.resize(n);
+  // At rest: both half steps hold the velocity at t until initialize() evaluates the forces.
+  s.v_half_m_s.assign(n, Vec3::Zero()), s.w_half_rad_s.assign(n, Vec3::Zero());
+  s.v_half_prev_m_s = s.v_half_m_s, s.w_half_prev_rad_s = s.w_half_rad_s;
+  s.x_next_m = s.x_m;
   s.inv_mass_kg.resize(n);
   s.inv_inertia_kg_m2.resize(n);
   s.id.resize(n);
@@ -30,6 +29,18 @@ State make_state(const Model& model, const std::vector<Vec3>& x_m, const std::ve
   s.t_s = model.t_start_s();
   s.loads.force_n.assign(model.walls.size(), Vec3::Zero());
   return s;
+}
+
+std::vector<Vec3> State::velocities_m_s() const {
+  std::vector<Vec3> v(size());
+  for (std::size_t p = 0; p < v.size(); ++p) v[p] = velocity_m_s(Index(p));
+  return v;
+}
+
+std::vector<Vec3> State::angular_velocities_rad_s() const {
+  std::vector<Vec3> w(size());
+  for (std::size_t p = 0; p < w.size(); ++p) w[p] = angular_velocity_rad_s(Index(p));
+  return w;
 }
 
 }  // namespace flume

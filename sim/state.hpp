@@ -88,17 +88,35 @@ struct State {
   double t_s = 0;         // time since release (negative while settling)
 
   // Grains, (n) each. Positions are wrapped into the periodic box at each neighbour rebuild.
-  // Position, velocity and angular velocity at t_s: what observers read.
-  std::vector<Vec3> x_m, v_m_s, w_rad_s;
+  // Position at t_s, what observers read with the velocities at t_s (velocity_m_s() below).
+  std::vector<Vec3> x_m;
   std::vector<double> r_m, inv_mass_kg, inv_inertia_kg_m2;
   std::vector<GrainId> id;
-  // The integrator's own state, one step ahead (velocity Verlet): the velocities half kicked to
-  // t + dt/2 and the positions drifted to t + dt, with the largest squared displacement of those
-  // positions since the last neighbour build. The next step starts from them.
+  // The integrator's own state (velocity Verlet): the velocities half kicked to t + dt/2 and the
+  // positions drifted to t + dt, with the largest squared displacement of those positions since
+  // the last neighbour build. The next step starts from them.
   std::vector<Vec3> v_half_m_s, w_half_rad_s, x_next_m;
   double next_moved2_m2 = 0;
-  // Scratch for the next half-step velocities (the pass reads one pair of arrays, writes these).
-  std::vector<Vec3> v_half_out_m_s, w_half_out_rad_s;
+  // The half-step velocities the last pass started from (t - dt/2; t itself after initialize()).
+  // The next pass writes its own over them, once it has read the others (one pair of arrays in,
+  // one out).
+  std::vector<Vec3> v_half_prev_m_s, w_half_prev_rad_s;
+  // Where between those two the velocities at t lie: 1/2 after a step (half a kick on either side
+  // of t), 0 after initialize(), which kicks forwards only.
+  double kick_share = 0;
+
+  // The velocities at t_s. Not stored: the pass would write two more vectors per grain and step
+  // for observers that read them a few times per thousand steps. The midpoint of the half steps
+  // is the velocity at t to within rounding (a few units in the last place).
+  Vec3 velocity_m_s(Index p) const { return v_half_prev_m_s[p] + kick_share * (v_half_m_s[p] - v_half_prev_m_s[p]); }
+  Vec3 angular_velocity_rad_s(Index p) const {
+    return w_half_prev_rad_s[p] + kick_share * (w_half_rad_s[p] - w_half_prev_rad_s[p]);
+  }
+  std::vector<Vec3> velocities_m_s() const;  // of every grain
+  std::vector<Vec3> angular_velocities_rad_s() const;
+  // Sets a grain's velocity at t_s; call initialize() (sim/step.hpp) before stepping on.
+  void set_velocity(Index p, const Vec3& v_m_s) { v_half_prev_m_s[p] = v_half_m_s[p] = v_m_s; }
+  void set_angular_velocity(Index p, const Vec3& w_rad_s) { w_half_prev_rad_s[p] = w_half_rad_s[p] = w_rad_s; }
   // What a grain's force and torque sum starts from when the pass reaches it: its weight and
   // zero between passes; during a pass, the pairs that earlier grains evaluated for both add
   // their share (step.cpp). Empty until initialize().

@@ -21,7 +21,8 @@ Vec3 weight_n(const Vec3& gravity_m_s2, double inv_mass_kg) { return gravity_m_s
 // earlier grains have added), adds its pairs as i and its wall contacts in list order, then
 // finishes velocity Verlet: the second half kick to t (first_kick_s: half a step, or 0 when
 // initialising), the first half kick of the next step and its drift. It reads the positions and
-// half-step velocities of every grain and writes its own outputs, and the records of its pairs.
+// half-step velocities of every grain and writes its own next ones, and the records of its pairs;
+// the velocities at t are left to State::velocity_m_s.
 // The grains are taken a block at a time, in sweeps (see Block), to the same bits.
 //
 // Who evaluates a pair: each thread takes a contiguous range of grains, in order (State::split
@@ -92,7 +93,7 @@ struct Pass {
   const Vec3 *x, *vh, *wh, *x_build;
   const double *r, *inv_m, *inv_i;
   Vec3 *force_sum, *torque_sum;
-  Vec3 *v_out, *w_out, *vh_out, *wh_out, *x_out;
+  Vec3 *vh_out, *wh_out, *x_out;
 
   // The centre of grain p minus grain q's (flags carry kSecond when p is the pair's j), and
   // whether they overlap.
@@ -273,8 +274,6 @@ struct Pass {
     const double h = 0.5 * dt;
     const Vec3 v = vh[p] + first_kick_s * inv_m[p] * f;
     const Vec3 w = wh[p] + first_kick_s * inv_i[p] * tq;
-    v_out[p] = v;  // the release, if now, is added after the wall loads (step())
-    w_out[p] = w;
     Vec3 v_released = v;
     if (release) v_released.x() += release_m_s;
     const Vec3 v_next = v_released + h * inv_m[p] * f;
@@ -312,8 +311,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(),
                     s.x_at_build_m.data(), s.r_m.data(), s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
                     s.force_sum_n.data(), s.torque_sum_nm.data(),
-                    s.v_m_s.data(), s.w_rad_s.data(), s.v_half_out_m_s.data(), s.w_half_out_rad_s.data(),
-                    s.x_next_m.data()};
+                    s.v_half_prev_m_s.data(), s.w_half_prev_rad_s.data(), s.x_next_m.data()};
   const std::int64_t n = std::int64_t(s.size());
   double moved2 = built ? 0.0 : std::numeric_limits<double>::infinity();
   std::vector<double> busy_s(omp_get_max_threads(), 0.0);
@@ -350,8 +348,9 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
       pass.shear[w.pair] = w.shear_m;
     }
   }
-  s.v_half_m_s.swap(s.v_half_out_m_s);
-  s.w_half_rad_s.swap(s.w_half_out_rad_s);
+  s.v_half_m_s.swap(s.v_half_prev_m_s);
+  s.w_half_rad_s.swap(s.w_half_prev_rad_s);
+  s.kick_share = first_kick_s / (first_kick_s + 0.5 * model.dt_s);
   s.next_moved2_m2 = moved2;
   busy_s.resize(running);
   rebalance(s.split, n, busy_s);
@@ -371,7 +370,7 @@ void wall_loads(const Model& model, State& s) {
     if (L.wall[k] == barrier) {
       const double fx = -L.force[k].x();
       out.barrier_normal_n += fx;
-      if (s.v_m_s[L.p[k]].squaredNorm() >= static_speed2) out.barrier_dynamic_n += fx;
+      if (s.velocity_m_s(L.p[k]).squaredNorm() >= static_speed2) out.barrier_dynamic_n += fx;
     }
   }
 }
@@ -414,8 +413,8 @@ void initialize(const Model& model, State& s, Lists lists) {
   }
   if (needs_rebuild(model, s, moved2_m2)) rebuild_neighbors(model, s);
   else update_near_pairs(model, s, std::sqrt(moved2_m2));
-  s.v_half_m_s = s.v_m_s;  // the forces of the initial state see its own velocities
-  s.w_half_rad_s = s.w_rad_s;
+  s.v_half_m_s = s.velocities_m_s();  // the forces of the initial state see its own velocities
+  s.w_half_rad_s = s.angular_velocities_rad_s();
   reset_sums(model, s);  // the model's gravity may have changed since the last pass
   evaluate_and_integrate(model, s, 0.0, false);  // no kick to t: the state is at t already
   wall_loads(model, s);
@@ -431,9 +430,9 @@ void step(const Model& model, State& s, StageTimes* T) {
   });
   const bool release = s.step == model.settle_steps && model.release_velocity_m_s != 0;
   timed(T ? &T->contacts_s : nullptr, [&] { evaluate_and_integrate(model, s, 0.5 * model.dt_s, release); });
+  if (release)  // the block's velocity from t = 0 on, at t as in the next half step, which has it already
+    for (auto& v : s.v_half_prev_m_s) v.x() += model.release_velocity_m_s;
   timed(T ? &T->loads_s : nullptr, [&] { wall_loads(model, s); });
-  if (release)  // the block's velocity from t = 0 on; the pass has drifted it already
-    for (auto& v : s.v_m_s) v.x() += model.release_velocity_m_s;
   if (T) ++T->steps;
 }
 

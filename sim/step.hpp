@@ -3,7 +3,7 @@
 // by the drift the previous step prepared, the neighbour lists are rebuilt if a grain may have
 // moved too far, then one pass over the grains evaluates the contacts and integrates (second
 // half kick to t, first half kick and drift of the next step), and the wall loads are summed.
-// After step() x_m, v_m_s and w_rad_s are synchronous (positions and velocities at t_s).
+// After step() x_m and the state's velocities (State::velocity_m_s) are synchronous, at t_s.
 #include <vector>
 
 #include "sim/model.hpp"

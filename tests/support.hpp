@@ -79,7 +79,7 @@ inline Wall box_wall(const char* name, WallRole role, Vec3 lo, Vec3 hi) {
 
 inline State state_of(const Model& m, std::vector<Vec3> x, std::vector<double> r, std::vector<Vec3> v = {}) {
   State s = make_state(m, x, r);
-  for (std::size_t p = 0; p < v.size(); ++p) s.v_m_s[p] = v[p];
+  for (std::size_t p = 0; p < v.size(); ++p) s.set_velocity(Index(p), v[p]);
   return s;
 }
 

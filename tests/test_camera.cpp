@@ -261,7 +261,7 @@ TEST_CASE("dense optical flow on side-view frames of a chute flow recovers its s
   int wall_grains = 0;
   for (std::size_t p = 0; p < s.size(); ++p)
     if (s.x_m[p].y() < s.r_m[p] + 0.001 && std::abs(s.x_m[p].x() - 0.25) < 0.08 && s.x_m[p].z() > 0.01) {
-      wall_vx += s.v_m_s[p].x(), wall_vz += s.v_m_s[p].z(), ++wall_grains;
+      wall_vx += s.velocity_m_s(Index(p)).x(), wall_vz += s.velocity_m_s(Index(p)).z(), ++wall_grains;
     }
   wall_vx /= wall_grains, wall_vz /= wall_grains;
   const std::int64_t next = s.step + std::llround(1.0 / (d.fps * m.dt_s));
@@ -307,7 +307,7 @@ TEST_CASE("re-rendering a state gives the same bytes; the noise is counter-based
   const Model m = chute_model();
   const State s = make_initial_state(m);  // the loose fill, with a velocity so that blur is on
   State moving = s;
-  for (auto& v : moving.v_m_s) v = Vec3(3.0, 0, -0.5);
+  for (std::size_t p = 0; p < moving.size(); ++p) moving.set_velocity(Index(p), Vec3(3.0, 0, -0.5));
   const CameraDecl d = chute_camera();
   const CameraRenderer camera(d, m);
   const CameraFrame a = camera.render(moving, 7, 42), b = camera.render(moving, 7, 42);

@@ -24,19 +24,19 @@ Impact run_impact(const Model& m, State& s, Index a, int b_or_wall, double v_in)
   bool touched = false;
   for (int it = 0; it < 200000; ++it) {
     step(m, s);
-    // In contact while a force acts on grain 0: the force at t is what takes its velocity at t
-    // on to the next half step (there is no gravity here). The clamped law's force ends before
-    // the overlap does, so the overlap would not tell.
+    // In contact while a force acts on grain 0: the force at t is what kicks its half-step
+    // velocity before t on to the one after (there is no gravity here). The clamped law's force
+    // ends before the overlap does, so the overlap would not tell.
     const Index g = find_grain(s, 0);
-    const bool touching = s.v_half_m_s[g] != s.v_m_s[g];
+    const bool touching = s.v_half_m_s[g] != s.v_half_prev_m_s[g];
     if (touching) touched = true, ++touching_steps;
     if (touched && !touching) break;
   }
   (void)a, (void)b_or_wall;
   const Index g0 = find_grain(s, 0);
   double v_out;
-  if (s.size() == 2) v_out = (s.v_m_s[find_grain(s, 1)] - s.v_m_s[g0]).x();  // relative, separating
-  else v_out = s.v_m_s[g0].z();
+  if (s.size() == 2) v_out = (s.velocity_m_s(find_grain(s, 1)) - s.velocity_m_s(g0)).x();  // relative, separating
+  else v_out = s.velocity_m_s(g0).z();
   return {v_out / v_in, touching_steps * m.dt_s};
 }
 

@@ -61,3 +61,27 @@ TEST_CASE("an elastic frictionless gas conserves energy", "[energy]") {
   CHECK(fine.worst_error < 1e-4);
   CHECK(coarse.worst_error / fine.worst_error > 3.0);  // second order: ~4
 }
+
+TEST_CASE("the velocities at t are velocity Verlet's: a grain in free flight", "[energy]") {
+  // The engine keeps the half-step velocities and reads those at t between them (State). In free
+  // flight under gravity velocity Verlet is exact: v(t) = v0 + g t, and the spin stays as set.
+  const double r = 0.005;
+  Model m = bare_model(1e5, 0.5, 0.5, r, r, 40);
+  m.gravity_m_s2 = Vec3(1.5, -0.5, -9.81);
+  const Vec3 v0(1.0, 0.5, 2.0), w0(3.0, -2.0, 1.0);
+  State s = state_of(m, {Vec3(0, 0, 1)}, {r}, {v0});
+  s.set_angular_velocity(0, w0);
+  initialize(m, s);
+  CHECK(s.velocity_m_s(0) == v0);  // as set, to the bit: initialize() kicks forwards only
+  CHECK(s.angular_velocity_rad_s(0) == w0);
+  double worst_m_s = 0;
+  for (int k = 1; k <= 1000; ++k) {
+    step(m, s);
+    const Vec3 expected = v0 + m.gravity_m_s2 * (double(k) * m.dt_s);
+    worst_m_s = std::max(worst_m_s, (s.velocity_m_s(0) - expected).norm());
+    CHECK(s.angular_velocity_rad_s(0) == w0);
+  }
+  // Half a kick off (the velocity at either half step) would be g dt / 2, about 1e-4 m/s here.
+  INFO("worst velocity error " << worst_m_s << " m/s; g dt / 2 = " << 0.5 * m.gravity_m_s2.norm() * m.dt_s);
+  CHECK(worst_m_s < 1e-12);
+}

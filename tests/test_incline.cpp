@@ -27,7 +27,7 @@ double measured_acceleration(double theta_deg, double mu) {
   for (int k = 0; k < steps; ++k) {
     step(m, s);
     if (k < steps / 10) continue;
-    const double t = s.t_s, v = s.v_m_s[0].x();
+    const double t = s.t_s, v = s.velocity_m_s(0).x();
     st += t, sv += v, stt += t * t, stv += t * v, ++n;
   }
   return (n * stv - st * sv) / (n * stt - st * st);

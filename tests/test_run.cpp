@@ -411,7 +411,7 @@ TEST_CASE("the paper's set-up: a block released at a speed, with periodic sides"
     step(m, s);
     if (s.step == m.settle_steps) {
       mean_vx = 0;
-      for (const auto& v : s.v_m_s) mean_vx += v.x() / double(s.size());
+      for (const auto& v : s.velocities_m_s()) mean_vx += v.x() / double(s.size());
     }
   }
   // Settled (nearly at rest) before the release, then launched at 2.7 m/s down the channel.
@@ -428,11 +428,11 @@ TEST_CASE("a run that blows up stops with a clear status and keeps its file", "[
   State s = make_initial_state(m);
   initialize(m, s);
   CHECK(divergence(m, s).empty());
-  s.v_m_s[7] = Vec3(500, 0, 0);
+  s.set_velocity(7, Vec3(500, 0, 0));
   CHECK_THAT(divergence(m, s), Catch::Contains("runaway speed"));
-  s.v_m_s[7] = Vec3(std::nan(""), 0, 0);
+  s.set_velocity(7, Vec3(std::nan(""), 0, 0));
   CHECK_THAT(divergence(m, s), Catch::Contains("not a number"));
-  s.v_m_s[7].setZero();
+  s.set_velocity(7, Vec3::Zero());
   s.x_m[7] = Vec3(0.3, 0.05, -0.05);  // deep inside the base
   CHECK_THAT(divergence(m, s), Catch::Contains("went through the wall 'base'"));
 }

@@ -99,8 +99,8 @@ TEST_CASE("a baffle struck on a face, an edge and a corner", "[walls][baffle]") 
     if (f.norm() > strongest.norm()) strongest = f;
   }
   const Vec3 normal = strongest.normalized();
-  INFO(where << ": normal error " << (normal + dir).norm() << ", normal " << normal.transpose() << ", rebound " << s.v_m_s[0].transpose());
+  INFO(where << ": normal error " << (normal + dir).norm() << ", normal " << normal.transpose() << ", rebound " << s.velocity_m_s(0).transpose());
   REQUIRE(strongest.norm() > 0);
   CHECK((normal + dir).norm() < 1e-9);                           // pushes back against the approach
-  CHECK((s.v_m_s[0] + e * v0 * dir).norm() < 0.01 * e * v0);     // rebound -e v along the normal
+  CHECK((s.velocity_m_s(0) + e * v0 * dir).norm() < 0.01 * e * v0);     // rebound -e v along the normal
 }

@@ -149,8 +149,10 @@ Bed make_bed(int particles, const std::string& bed_path) {
   // benchmark law and stop every grain every 10 steps (a third of a stiff contact's duration),
   // so that the overlaps relax to the weight's without the grains gaining speed.
   auto stop_grains = [&] {
-    for (auto& v : s.v_m_s) v.setZero();
-    for (auto& w : s.w_rad_s) w.setZero();
+    for (std::size_t p = 0; p < s.size(); ++p) {
+      s.set_velocity(Index(p), Vec3::Zero());
+      s.set_angular_velocity(Index(p), Vec3::Zero());
+    }
   };
   for (int q = 0; q < kQuenches; ++q) {
     stop_grains();
@@ -173,8 +175,8 @@ std::size_t state_bytes(const State& s) {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
   const ContactList& C = s.contacts;
   const WallPairList& W = s.wall_pairs;
-  return b(s.x_m) + b(s.v_m_s) + b(s.w_rad_s) + b(s.r_m) + b(s.inv_mass_kg) + b(s.inv_inertia_kg_m2) + b(s.id) +
-         b(s.v_half_m_s) + b(s.w_half_rad_s) + b(s.x_next_m) + b(s.v_half_out_m_s) + b(s.w_half_out_rad_s) +
+  return b(s.x_m) + b(s.r_m) + b(s.inv_mass_kg) + b(s.inv_inertia_kg_m2) + b(s.id) +
+         b(s.v_half_m_s) + b(s.w_half_rad_s) + b(s.x_next_m) + b(s.v_half_prev_m_s) + b(s.w_half_prev_rad_s) +
          b(s.x_at_build_m) + b(s.force_sum_n) + b(s.torque_sum_nm) + b(C.first) + b(C.i) + b(C.j) + b(C.image) + b(C.touching) + b(C.shear_m) +
          b(C.second) + b(C.second_i) + b(C.second_pair) + b(C.near_first) + b(C.near_pair) + b(W.p) + b(W.wall) +
          b(W.shear) + b(W.force) + b(W.touching) + b(W.start);

@@ -95,7 +95,7 @@ State bench_layer(const Model& model, int particles) {
       }
   }
   State s = make_state(model, x, std::vector<double>(x.size(), r));
-  s.v_m_s = v;
+  for (std::size_t p = 0; p < v.size(); ++p) s.set_velocity(Index(p), v[p]);
   s.t_s = 0.6;  // the gate has lifted out of the flow
   return s;
 }
@@ -133,7 +133,7 @@ int bench_render(const BenchRenderOptions& opt) {
   // The blur the frames carry: the longest image streak over the exposure.
   double blur_px = 0;
   for (std::size_t p = 0; p < state.size(); ++p) {
-    const cv::Point2d a = camera.project(state.x_m[p]), b = camera.project(state.x_m[p] + state.v_m_s[p] * d.exposure_s);
+    const cv::Point2d a = camera.project(state.x_m[p]), b = camera.project(state.x_m[p] + state.velocity_m_s(Index(p)) * d.exposure_s);
     if (a.x >= 0 && a.x < d.width_px && a.y >= 0 && a.y < d.height_px) blur_px = std::max(blur_px, std::hypot(b.x - a.x, b.y - a.y));
   }
   CameraFrame frame;

@@ -57,8 +57,11 @@ int render_run(const std::string& run_path, const std::string& camera_id, const 
   for (std::size_t k = 0; k < names.size(); ++k) {
     const h5::Group g = snaps.open_group(names[k]);
     State s = make_state(model, g.read_vec3("position_m"), g.read_doubles("radius_m"));
-    s.v_m_s = g.read_vec3("velocity_m_s");
+    const std::vector<Vec3> v = g.read_vec3("velocity_m_s");
     const std::vector<std::uint32_t> ids = g.read_uint32("id");
+    if (v.size() != s.size() || ids.size() != s.size())
+      throw h5::H5Error(run_path + ": snapshot " + names[k] + ": velocity_m_s, id and position_m differ in length");
+    for (std::size_t p = 0; p < v.size(); ++p) s.set_velocity(Index(p), v[p]);
     s.id.assign(ids.begin(), ids.end());
     s.t_s = g.attr_double("time_s");
     (k == 0 ? t_first : t_last) = s.t_s;
