@@ -144,21 +144,24 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   }
 }
 
+// The near pairs' bound holds with room for rounding (positions are known to about 1e-15 m).
+constexpr double kNearRounding_m = 1e-9;
+
 }  // namespace
 
-void update_near_pairs(const Model& model, State& s, double moved_m) {
-  ContactList& C = s.contacts;
-  C.moved_max_m = std::max(C.moved_max_m, moved_m);
-  // The bound holds with room for rounding (positions are known to about 1e-15 m, this is 1e-9).
-  constexpr double kRounding_m = 1e-9;
+bool near_pairs_hold(const Model& model, const State& s, double moved_m) {
+  const ContactList& C = s.contacts;
   const bool indexed = C.near_first.size() == s.size() + 1;
-  const bool holds =
-      std::isinf(C.near_gap_m) || (model.near_pairs_only && 2.0 * C.moved_max_m + kRounding_m < C.near_gap_m);
-  if (indexed && holds) return;
+  return indexed &&
+         (std::isinf(C.near_gap_m) || (model.near_pairs_only && 2.0 * moved_m + kNearRounding_m < C.near_gap_m));
+}
+
+void update_near_pairs(const Model& model, State& s, double moved_m) {
+  if (near_pairs_hold(model, s, moved_m)) return;
   // Twice the gap the grains need now, on a ladder of halved skins: a handful of widenings
   // between two builds, each costing about what the tests of one pass do.
-  double gap_m = std::max(model.skin_m / 1024, 4 * kRounding_m);
-  while (gap_m < model.skin_m && gap_m < 4.0 * C.moved_max_m + kRounding_m) gap_m *= 2;
+  double gap_m = std::max(model.skin_m / 1024, 4 * kNearRounding_m);
+  while (gap_m < model.skin_m && gap_m < 4.0 * moved_m + kNearRounding_m) gap_m *= 2;
   const bool narrower = model.near_pairs_only && gap_m < model.skin_m;
   index_near_pairs(model, s, narrower ? gap_m : std::numeric_limits<double>::infinity());
 }
@@ -207,11 +210,9 @@ void index_contact_lists(State& s, const PairRecords& P) {
   W.start.assign(n + 1, 0);
   for (std::size_t k = 0; k < W.size(); ++k) ++W.start[W.p[k] + 1];
   for (std::size_t p = 0; p < n; ++p) W.start[p + 1] += W.start[p];
-  // Where the grains have been since the build is not known here (a checkpoint read, say): the
-  // near pairs are all the pairs until update_near_pairs narrows them after a build.
+  // Not indexed: the next update_near_pairs chooses them.
   C.near_first.clear();
   C.near_gap_m = std::numeric_limits<double>::infinity();
-  C.moved_max_m = std::numeric_limits<double>::infinity();
 }
 
 PairRecords grain_pairs(const State& s) {
@@ -225,10 +226,16 @@ PairRecords grain_pairs(const State& s) {
   return P;
 }
 
-bool needs_rebuild(const Model& model, const State& s, double max_displacement2_m2) {
+bool needs_rebuild(const Model& model, const State& s, double moved_m) {
   if (s.contacts.first.size() != s.size() + 1) return true;
-  const double d = std::sqrt(max_displacement2_m2);
-  return 2.0 * d > model.skin_m || d + max_wall_travel(model, s.t_at_build_s, s.t_s) > model.skin_m;
+  return 2.0 * moved_m > model.skin_m || moved_m + max_wall_travel(model, s.t_at_build_s, s.t_s) > model.skin_m;
+}
+
+double farthest_from_build_m(const State& s) {
+  if (s.x_at_build_m.size() != s.size()) return std::numeric_limits<double>::infinity();
+  double moved2_m2 = 0;
+  for (std::size_t p = 0; p < s.size(); ++p) moved2_m2 = std::max(moved2_m2, (s.x_m[p] - s.x_at_build_m[p]).squaredNorm());
+  return std::sqrt(moved2_m2);
 }
 
 void rebuild_neighbors(const Model& model, State& s) {
@@ -373,8 +380,7 @@ void rebuild_neighbors(const Model& model, State& s) {
   s.x_at_build_m = s.x_m;
   s.t_at_build_s = s.t_s;
   ++s.rebuilds;
-  s.contacts.moved_max_m = 0;  // the grains are where the lists were built
-  update_near_pairs(model, s, 0.0);
+  update_near_pairs(model, s, 0.0);  // the grains are where the lists were built
 }
 
 }  // namespace flume

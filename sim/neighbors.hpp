@@ -8,9 +8,13 @@
 
 namespace flume {
 
-// True when the lists built last time may miss a contact, given the largest squared
-// displacement of a grain since then (the integrator measures it as it moves the grains).
-bool needs_rebuild(const Model& model, const State& state, double max_displacement2_m2);
+// True when the lists built last time may miss a contact, given how far any grain is, or may be,
+// from where they were built [m].
+bool needs_rebuild(const Model& model, const State& state, double moved_m);
+
+// How far the grain farthest from where the lists were built is from there (inf: no build).
+// The pass only bounds it (step.cpp): this reads every grain's position twice.
+double farthest_from_build_m(const State& state);
 
 // Wraps periodic positions, drops grains past the outlet, re-sorts and rebuilds both lists.
 void rebuild_neighbors(const Model& model, State& state);
@@ -26,9 +30,13 @@ void index_contact_lists(State& state, const PairRecords& pairs);
 // tests only the pairs near enough to have touched since the build, and those touching when the
 // near pairs were chosen: a pair left out is apart and holds no spring, as its test would have
 // found, so the bits are the same. A quiet bed thus tests half its pairs (BENCHMARKS.md). Call
-// before each pass with the farthest any grain now is from where the lists were built (0 right
-// after a build); the near pairs are widened, step by step, as the grains move.
+// before each pass with how far any grain now is, or may be, from where the lists were built (0
+// right after a build); the near pairs are widened, step by step, as the grains move. Only the
+// grains' places now matter: a pair left out at each pass since it was last tested was apart at
+// each, and holds no spring.
 void update_near_pairs(const Model& model, State& state, double moved_m);
+// Whether the near pairs as they are hold the pass's contacts, for grains that far from the build.
+bool near_pairs_hold(const Model& model, const State& state, double moved_m);
 
 // The grain pairs listed once, in pair order (what index_contact_lists was given, springs as
 // they are now): for a checkpoint, and for the history a rebuild carries over.

@@ -43,8 +43,7 @@ struct ContactList {
   // The near pairs, which the pass tests as i (sim/neighbors.hpp), by grain (CSR), in pair order:
   std::vector<std::int32_t> near_first;  // (n + 1): grain p's are [near_first[p], near_first[p + 1])
   std::vector<std::int32_t> near_pair;   // the pair
-  double near_gap_m = 0;   // near: the pairs whose gap at the build was under this, and the touching ones
-  double moved_max_m = 0;  // the farthest any grain has been from the lists' build, at a pass (inf: unknown)
+  double near_gap_m = 0;  // near: the pairs whose gap at the build was under this, and the touching ones
   std::size_t pairs() const { return j.size(); }
 
   static std::uint8_t image_flags(int image_x, int image_y) { return std::uint8_t((image_x + 1) | ((image_y + 1) << 2)); }
@@ -93,10 +92,10 @@ struct State {
   std::vector<double> r_m, inv_mass_kg, inv_inertia_kg_m2;
   std::vector<GrainId> id;
   // The integrator's own state (velocity Verlet): the velocities half kicked to t + dt/2 and the
-  // positions drifted to t + dt, with the largest squared displacement of those positions since
-  // the last neighbour build. The next step starts from them.
+  // positions drifted to t + dt, with a bound on how far any of those positions is from where the
+  // lists were built (inf: unknown). The next step starts from them.
   std::vector<Vec3> v_half_m_s, w_half_rad_s, x_next_m;
-  double next_moved2_m2 = 0;
+  double next_moved_bound_m = 0;
   // The half-step velocities the last pass started from (t - dt/2; t itself after initialize()).
   // The next pass writes its own over them, once it has read the others (one pair of arrays in,
   // one out).

@@ -75,7 +75,7 @@ struct Pass {
   static constexpr std::int64_t kBlock = 64;  // grains
 
   double dt, first_kick_s, release_m_s;
-  bool release, built;
+  bool release;
   Vec3 gravity;
   ContactLaw gg, gw;
   ImageShifts shifts;
@@ -90,7 +90,7 @@ struct Pass {
   std::uint8_t* wall_touching;
   Vec3 *wall_shear, *wall_force;
   const WallNow* walls;
-  const Vec3 *x, *vh, *wh, *x_build;
+  const Vec3 *x, *vh, *wh;
   const double *r, *inv_m, *inv_i;
   Vec3 *force_sum, *torque_sum;
   Vec3 *vh_out, *wh_out, *x_out;
@@ -268,8 +268,8 @@ struct Pass {
     }
   }
 
-  // Kicks grain p to t and on to t + dt/2, drifts it to t + dt; returns how far (squared) it
-  // will then be from where the lists were built.
+  // Kicks grain p to t and on to t + dt/2, drifts it to t + dt; returns the square of the drift's
+  // speed.
   double integrate(std::int64_t p, const Vec3& f, const Vec3& tq) const {
     const double h = 0.5 * dt;
     const Vec3 v = vh[p] + first_kick_s * inv_m[p] * f;
@@ -280,7 +280,7 @@ struct Pass {
     vh_out[p] = v_next;
     wh_out[p] = w + h * inv_i[p] * tq;
     x_out[p] = x[p] + dt * v_next;
-    return built ? (x_out[p] - x_build[p]).squaredNorm() : 0.0;
+    return v_next.squaredNorm();
   }
 };
 
@@ -291,7 +291,8 @@ void reset_sums(const Model& model, State& s) {
   for (std::size_t p = 0; p < s.size(); ++p) s.force_sum_n[p] = weight_n(model.gravity_m_s2, s.inv_mass_kg[p]);
 }
 
-void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, bool release) {
+// moved_m: how far any grain may be from where the lists were built, before the pass's drift.
+void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, bool release, double moved_m) {
   std::vector<Pass::WallNow> walls(model.walls.size());
   for (std::size_t k = 0; k < walls.size(); ++k) {
     const Wall& w = model.walls[k];
@@ -302,21 +303,20 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   if (s.force_sum_n.size() != s.size()) reset_sums(model, s);
   ContactList& C = s.contacts;
   WallPairList& W = s.wall_pairs;
-  const bool built = s.x_at_build_m.size() == s.size();
-  const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release, built,
+  const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release,
                     model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
                     C.second.data(), C.second_pair.data(), C.near_first.data(), C.near_pair.data(), C.i.data(),
                     C.j.data(), C.second_i.data(), C.image.data(), C.touching.data(), C.shear_m.data(),
                     W.start.data(), W.p.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
-                    walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(),
-                    s.x_at_build_m.data(), s.r_m.data(), s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
+                    walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(), s.r_m.data(),
+                    s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
                     s.force_sum_n.data(), s.torque_sum_nm.data(),
                     s.v_half_prev_m_s.data(), s.w_half_prev_rad_s.data(), s.x_next_m.data()};
   const std::int64_t n = std::int64_t(s.size());
-  double moved2 = built ? 0.0 : std::numeric_limits<double>::infinity();
+  double speed2 = 0;  // of the fastest drift
   std::vector<double> busy_s(omp_get_max_threads(), 0.0);
   int running = 1;
-#pragma omp parallel reduction(max : moved2)
+#pragma omp parallel reduction(max : speed2)
   {
     const Pass pass = shared;
     const int threads = omp_get_num_threads(), thread = omp_get_thread_num();
@@ -335,7 +335,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
       pass.add_touches(end, block);
       pass.wall_contacts(b0, b1);
       for (std::int64_t p = b0; p < b1; ++p) {
-        moved2 = std::max(moved2, pass.integrate(p, pass.force_sum[p], pass.torque_sum[p]));
+        speed2 = std::max(speed2, pass.integrate(p, pass.force_sum[p], pass.torque_sum[p]));
         pass.force_sum[p] = weight_n(pass.gravity, pass.inv_m[p]);  // the next pass's start
         pass.torque_sum[p].setZero();
       }
@@ -351,7 +351,11 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   s.v_half_m_s.swap(s.v_half_prev_m_s);
   s.w_half_rad_s.swap(s.w_half_prev_rad_s);
   s.kick_share = first_kick_s / (first_kick_s + 0.5 * model.dt_s);
-  s.next_moved2_m2 = moved2;
+  // No grain drifts farther than the fastest, dt * v, give or take the rounding of its position
+  // (under 1e-15 m for a position within 8 m; this allows for a km). So the pass bounds the
+  // distance from the build without reading where the lists were built: a stream less per grain.
+  constexpr double kDriftRounding_m = 1e-12;
+  s.next_moved_bound_m = moved_m + model.dt_s * std::sqrt(speed2) + kDriftRounding_m;
   busy_s.resize(running);
   rebalance(s.split, n, busy_s);
 }
@@ -383,6 +387,17 @@ void timed(double* acc, F&& f) {
   *acc += omp_get_wtime() - t0;
 }
 
+// Rebuilds the lists if the grains may have moved too far (moved_m), or keeps them and updates
+// the near pairs; returns how far the grains now are from the build, or a bound on it.
+double prepare_lists(const Model& model, State& s, double moved_m) {
+  if (needs_rebuild(model, s, moved_m)) {
+    rebuild_neighbors(model, s);
+    return 0.0;
+  }
+  update_near_pairs(model, s, moved_m);
+  return moved_m;
+}
+
 }  // namespace
 
 void rebalance(ThreadSplit& split, std::int64_t n, const std::vector<double>& busy_s) {
@@ -405,18 +420,12 @@ void rebalance(ThreadSplit& split, std::int64_t n, const std::vector<double>& bu
 }
 
 void initialize(const Model& model, State& s, Lists lists) {
-  double moved2_m2 = std::numeric_limits<double>::infinity();
-  if (lists == Lists::keep_while_valid && s.x_at_build_m.size() == s.size()) {
-    moved2_m2 = 0;
-    for (std::size_t p = 0; p < s.size(); ++p)
-      moved2_m2 = std::max(moved2_m2, (s.x_m[p] - s.x_at_build_m[p]).squaredNorm());
-  }
-  if (needs_rebuild(model, s, moved2_m2)) rebuild_neighbors(model, s);
-  else update_near_pairs(model, s, std::sqrt(moved2_m2));
+  const double moved_m = prepare_lists(
+      model, s, lists == Lists::keep_while_valid ? farthest_from_build_m(s) : std::numeric_limits<double>::infinity());
   s.v_half_m_s = s.velocities_m_s();  // the forces of the initial state see its own velocities
   s.w_half_rad_s = s.angular_velocities_rad_s();
   reset_sums(model, s);  // the model's gravity may have changed since the last pass
-  evaluate_and_integrate(model, s, 0.0, false);  // no kick to t: the state is at t already
+  evaluate_and_integrate(model, s, 0.0, false, moved_m);  // no kick to t: the state is at t already
   wall_loads(model, s);
 }
 
@@ -424,12 +433,15 @@ void step(const Model& model, State& s, StageTimes* T) {
   s.x_m.swap(s.x_next_m);  // the drift the last pass made
   ++s.step;
   s.t_s = model.time_at(s.step);
+  double moved_m = s.next_moved_bound_m;
   timed(T ? &T->neighbors_s : nullptr, [&] {
-    if (needs_rebuild(model, s, s.next_moved2_m2)) rebuild_neighbors(model, s);
-    else update_near_pairs(model, s, std::sqrt(s.next_moved2_m2));
+    // The distance itself decides whenever the bound would call for a rebuild or wider near pairs:
+    // a rebuild comes at the step it would if the distance were measured at every step.
+    if (needs_rebuild(model, s, moved_m) || !near_pairs_hold(model, s, moved_m)) moved_m = farthest_from_build_m(s);
+    moved_m = prepare_lists(model, s, moved_m);
   });
   const bool release = s.step == model.settle_steps && model.release_velocity_m_s != 0;
-  timed(T ? &T->contacts_s : nullptr, [&] { evaluate_and_integrate(model, s, 0.5 * model.dt_s, release); });
+  timed(T ? &T->contacts_s : nullptr, [&] { evaluate_and_integrate(model, s, 0.5 * model.dt_s, release, moved_m); });
   if (release)  // the block's velocity from t = 0 on, at t as in the next half step, which has it already
     for (auto& v : s.v_half_prev_m_s) v.x() += model.release_velocity_m_s;
   timed(T ? &T->loads_s : nullptr, [&] { wall_loads(model, s); });

@@ -277,6 +277,37 @@ TEST_CASE("the near pairs leave out only pairs that are apart", "[contact][deter
   CHECK(widenings > 10);
 }
 
+// The pass bounds how far the grains have drifted from the lists' build (the fastest grain's
+// speed times dt, step after step) rather than reading where each was built; the distance itself
+// is measured when the bound calls for a rebuild. The bound must never fall short, and the lists
+// must be rebuilt exactly at the steps the distance calls for (this heap has no moving walls).
+TEST_CASE("the lists are rebuilt at the step the grains' distance calls for, which the pass bounds", "[contact]") {
+  const Heap heap = settling_heap();
+  const Model& m = heap.model;
+  State s = heap.state();
+  initialize(m, s);
+  std::int64_t due = 0, short_bounds = 0, wrong_steps = 0;
+  double bound_sum_m = 0, distance_sum_m = 0;
+  for (int k = 1; k <= 4000; ++k) {
+    double moved2_m2 = 0;  // of the positions the next step starts from
+    for (std::size_t p = 0; p < s.size(); ++p)
+      moved2_m2 = std::max(moved2_m2, (s.x_next_m[p] - s.x_at_build_m[p]).squaredNorm());
+    const double distance_m = std::sqrt(moved2_m2);
+    short_bounds += s.next_moved_bound_m < distance_m;
+    bound_sum_m += s.next_moved_bound_m, distance_sum_m += distance_m;
+    const bool rebuild_due = 2.0 * distance_m > m.skin_m;
+    const std::int64_t builds_before = s.rebuilds;
+    step(m, s);
+    wrong_steps += (s.rebuilds > builds_before) != rebuild_due;
+    due += rebuild_due;
+  }
+  INFO("rebuilds due " << due << ", bound short " << short_bounds << " times, rebuilt at a wrong step "
+                       << wrong_steps << " times; bound / distance on average " << bound_sum_m / distance_sum_m);
+  CHECK(due > 20);
+  CHECK(short_bounds == 0);
+  CHECK(wrong_steps == 0);
+}
+
 // The engine evaluates touching pairs two at a time, one in each lane of a register
 // (sim/lanes.hpp). Each lane must give the bits the law gives for its pair alone, whatever the
 // other lane does: sticking or sliding, pressed or pulling apart (the clamp), fixed or derived
