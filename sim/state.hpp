@@ -12,7 +12,7 @@ namespace flume {
 // Grain pairs within the skin, each listed once (i < j in the current order) with its
 // tangential spring as i sees it: what the neighbour search finds and a checkpoint stores.
 struct PairRecords {
-  std::vector<Index> i, j;  // i repeats what first says, so that the pass's overlap tests are one flat loop
+  std::vector<Index> i, j;  // the grains, i < j
   std::vector<std::int8_t> image_x, image_y;  // periodic image of j seen from i (-1, 0, 1)
   std::vector<Vec3> shear;                    // tangential spring of i relative to j [m]
   std::size_t size() const { return i.size(); }
@@ -32,7 +32,7 @@ struct ContactList {
 
   // Per pair, in pair order:
   std::vector<std::int32_t> first;   // (n + 1): grain p's pairs as i are [first[p], first[p + 1])
-  std::vector<Index> i, j;  // i repeats what first says, so that the pass's overlap tests are one flat loop
+  std::vector<Index> i, j;  // i repeats what first says, so that a block's touching pairs name it
   std::vector<std::uint8_t> image;     // the image flags of j seen from i (no kSecond)
   std::vector<std::uint8_t> touching;  // in contact at the last evaluation
   std::vector<Vec3> shear_m;           // tangential spring of i relative to j; zero while apart
@@ -43,6 +43,8 @@ struct ContactList {
   // The near pairs, which the pass tests as i (sim/neighbors.hpp), by grain (CSR), in pair order:
   std::vector<std::int32_t> near_first;  // (n + 1): grain p's are [near_first[p], near_first[p + 1])
   std::vector<std::int32_t> near_pair;   // the pair
+  std::vector<Index> near_i, near_j;     // its grains and image flags, copied so that the tests read
+  std::vector<std::uint8_t> near_image;  // one stream, not three pair arrays through the pair
   double near_gap_m = 0;  // near: the pairs whose gap at the build was under this, and the touching ones
   std::size_t pairs() const { return j.size(); }
 

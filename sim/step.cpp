@@ -80,6 +80,8 @@ struct Pass {
   ContactLaw gg, gw;
   ImageShifts shifts;
   const std::int32_t *second, *second_pair, *near_first, *near_pair;
+  const Index *near_i, *near_j;
+  const std::uint8_t* near_image;
   const Index *i_of, *j_of, *second_i;
   const std::uint8_t* image;
   std::uint8_t* touching;
@@ -161,13 +163,13 @@ struct Pass {
     std::int32_t count = 0;
     for (std::int32_t a = a0; a < a1; ++a) {  // one loop over the pairs: no exit to mispredict per grain
       const std::int32_t k = near_pair[a];
-      const Index p = i_of[k], q = j_of[k];
+      const Index p = near_i[a], q = near_j[a];
       Vec3 d;
       double dist2;
-      const bool hit = overlap(p, q, image[k], d, dist2);
+      const bool hit = overlap(p, q, near_image[a], d, dist2);
       out[count] = k;  // written always, kept when touching: no branch to mispredict
       count += hit;
-      // Both tests taken, not one after the other: hit holds for about one pair in eight, with
+      // Both tests taken, not one after the other: hit holds for about one near pair in four, with
       // no pattern, so a branch on it would often be mispredicted; a release is rare, its branch
       // predicted.
       const int released = int(!hit) & touching[k];  // 0 or 1
@@ -305,7 +307,8 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   WallPairList& W = s.wall_pairs;
   const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release,
                     model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
-                    C.second.data(), C.second_pair.data(), C.near_first.data(), C.near_pair.data(), C.i.data(),
+                    C.second.data(), C.second_pair.data(), C.near_first.data(), C.near_pair.data(),
+                    C.near_i.data(), C.near_j.data(), C.near_image.data(), C.i.data(),
                     C.j.data(), C.second_i.data(), C.image.data(), C.touching.data(), C.shear_m.data(),
                     W.start.data(), W.p.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(), s.r_m.data(),
