@@ -11,6 +11,8 @@ namespace flume {
 namespace {
 
 // 2: the one-pass engine's state (half-step velocities, drifted positions), session 4.
+// 3: both half steps kept instead of the velocities at t, and a bound on the distance from the
+// lists' build instead of the distance, session 11.
 constexpr std::int64_t kFormat = 3;
 
 template <class T>

@@ -98,7 +98,8 @@ struct State {
   // lists were built (inf: unknown). The next step starts from them.
   std::vector<Vec3> v_half_m_s, w_half_rad_s, x_next_m;
   double next_moved_bound_m = 0;
-  // The half-step velocities the last pass started from (t - dt/2; t itself after initialize()).
+  // The half-step velocities the last pass started from (t - dt/2; t itself after initialize();
+  // with the block's velocity added at the release, which the pass gave the next half step).
   // The next pass writes its own over them, once it has read the others (one pair of arrays in,
   // one out).
   std::vector<Vec3> v_half_prev_m_s, w_half_prev_rad_s;

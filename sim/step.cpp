@@ -445,7 +445,9 @@ void step(const Model& model, State& s, StageTimes* T) {
   });
   const bool release = s.step == model.settle_steps && model.release_velocity_m_s != 0;
   timed(T ? &T->contacts_s : nullptr, [&] { evaluate_and_integrate(model, s, 0.5 * model.dt_s, release, moved_m); });
-  if (release)  // the block's velocity from t = 0 on, at t as in the next half step, which has it already
+  // The block's velocity from t = 0 on, at t as in the next half step, which has it already; so
+  // the wall loads at t = 0 count the block's grains as moving.
+  if (release)
     for (auto& v : s.v_half_prev_m_s) v.x() += model.release_velocity_m_s;
   timed(T ? &T->loads_s : nullptr, [&] { wall_loads(model, s); });
   if (T) ++T->steps;
