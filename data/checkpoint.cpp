@@ -34,8 +34,8 @@ void check_consistent(const std::string& path, const Model& model, const State& 
                       std::size_t pair_springs, std::size_t wall_springs) {
   const std::int64_t n = std::int64_t(s.x_m.size());
   auto fail = [&](const std::string& what) { throw h5::H5Error(path + ": damaged checkpoint: " + what); };
-  for (std::size_t len : {s.v_half_prev_m_s.size(), s.w_half_prev_rad_s.size(), s.v_half_m_s.size(), s.w_half_rad_s.size(),
-                          s.x_next_m.size(), s.r_m.size(), s.inv_mass_kg.size(), s.inv_inertia_kg_m2.size(),
+  for (std::size_t len : {s.v_half_prev_m_s.size(), s.w_half_prev_rad_s.size(), s.v_half_m_s.size(),
+                          s.w_half_rad_s.size(), s.x_next_m.size(), s.r_m.size(), s.inv_mass_kg.size(), s.inv_inertia_kg_m2.size(),
                           s.id.size(), s.x_at_build_m.size()})
     if (std::int64_t(len) != n) fail("the grain arrays differ in length");
   for (GrainId id : s.id)

@@ -137,8 +137,10 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
       const Index q = C.j[k];
       const double reach = s.r_m[p] + s.r_m[q] + gap_m;
       if (all || C.touching[k] ||
-          shifts.separation(s.x_at_build_m[p], s.x_at_build_m[q], C.image[k]).squaredNorm() < reach * reach)
-        C.near_pair.push_back(k), C.near_i.push_back(Index(p)), C.near_j.push_back(q), C.near_image.push_back(C.image[k]);
+          shifts.separation(s.x_at_build_m[p], s.x_at_build_m[q], C.image[k]).squaredNorm() < reach * reach) {
+        C.near_pair.push_back(k), C.near_i.push_back(Index(p)), C.near_j.push_back(q);
+        C.near_image.push_back(C.image[k]);
+      }
     }
     C.near_first[p + 1] = std::int32_t(C.near_pair.size());
   }
@@ -234,7 +236,8 @@ bool needs_rebuild(const Model& model, const State& s, double moved_m) {
 double farthest_from_build_m(const State& s) {
   if (s.x_at_build_m.size() != s.size()) return std::numeric_limits<double>::infinity();
   double moved2_m2 = 0;
-  for (std::size_t p = 0; p < s.size(); ++p) moved2_m2 = std::max(moved2_m2, (s.x_m[p] - s.x_at_build_m[p]).squaredNorm());
+  for (std::size_t p = 0; p < s.size(); ++p)
+    moved2_m2 = std::max(moved2_m2, (s.x_m[p] - s.x_at_build_m[p]).squaredNorm());
   return std::sqrt(moved2_m2);
 }
 

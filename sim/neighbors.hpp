@@ -28,8 +28,8 @@ void index_contact_lists(State& state, const PairRecords& pairs);
 // The near pairs. A pair whose gap was g when the lists were built cannot touch while no grain is
 // g/2 from where it was then. So while the grains have moved less than the skin allows, the pass
 // tests only the pairs near enough at the build to touch with the grains where they are now, and
-// those touching when the near pairs were chosen: a pair left out is apart and holds no spring, as its test would have
-// found, so the bits are the same. A quiet bed thus tests half its pairs (BENCHMARKS.md). Call
+// those touching when the near pairs were chosen: a pair left out is apart and holds no spring,
+// as its test would have found, so the bits are the same. A quiet bed thus tests half its pairs (BENCHMARKS.md). Call
 // before each pass with how far any grain now is, or may be, from where the lists were built (0
 // right after a build); the near pairs are widened, step by step, as the grains move. Only the
 // grains' places now matter: a pair left out at each pass since it was last tested was apart at
