@@ -73,6 +73,10 @@ struct Model {
   std::int64_t run_steps = 0;         // steps after release
   double skin_m = 0;                  // neighbour-list margin
   bool near_pairs_only = true;        // the pass tests only the near pairs (sim/neighbors.hpp); off: all
+  // How the pass meets memory (sim/step.cpp): by default it streams (prefetches partners, writes
+  // around the cache) once the state outgrows the largest cache. It changes no bits; tests force it.
+  enum class Streaming { by_cache_size, never, always };
+  Streaming streaming = Streaming::by_cache_size;
 
   // Procedure
   InitialKind initial = InitialKind::Container;

@@ -143,4 +143,7 @@ struct State {
 // Grains at rest at the given places. Masses and inertias follow from the model's density.
 State make_state(const Model& model, const std::vector<Vec3>& x_m, const std::vector<double>& r_m);
 
+// The memory the state holds: its grain arrays and its lists, as allocated [bytes].
+std::size_t state_bytes(const State& s);
+
 }  // namespace flume

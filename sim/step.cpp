@@ -1,10 +1,14 @@
 #include "sim/step.hpp"
 
+#include <emmintrin.h>  // _mm_stream_pd, _mm_sfence
 #include <omp.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <fstream>
 #include <limits>
+#include <string>
 
 #include "sim/contact_law.hpp"
 #include "sim/neighbors.hpp"
@@ -73,9 +77,12 @@ struct Pass {
     std::int32_t count = 0;             // touching pairs
   };
   static constexpr std::int64_t kBlock = 64;  // grains
+  // How many near pairs ahead a pass that streams from memory prefetches a partner (see streams below).
+  static constexpr std::int32_t kAhead = 8;
 
   double dt, first_kick_s, release_m_s;
   bool release;
+  bool ordinary;  // an ordinary step: the kick to t is half a step (first_kick_s == dt / 2), no release
   Vec3 gravity;
   ContactLaw gg, gw;
   ImageShifts shifts;
@@ -115,7 +122,8 @@ struct Pass {
   // p sees it, updated. The spring is read only here, after the overlap test: most listed pairs
   // are apart, and their springs need not travel from memory.
   template <class V, class S = typename V::Scalar>
-  ShareOf<V> evaluate(const GrainOf<V>& p, const GrainOf<V>& q, const V& d, S dist2, V& spring) const {
+  [[gnu::always_inline]] ShareOf<V> evaluate(const GrainOf<V>& p, const GrainOf<V>& q, const V& d, S dist2,
+                                             V& spring) const {
     using std::sqrt;
     const S dist = sqrt(dist2);
     const V nrm = d / dist;
@@ -155,6 +163,9 @@ struct Pass {
   // The overlap tests of the near pairs of grains [b0, b1) as i (the others are apart). The
   // touching ones go to the block's list; a pair found apart that was touching is released. end
   // is the end of this thread's range.
+  // kStream: the grains stream from memory (see streams below); the partner of the pair kAhead on
+  // is prefetched, which the tests would otherwise wait for.
+  template <bool kStream>
   void find_touches(std::int64_t b0, std::int64_t b1, std::int64_t end, Block& block,
                     std::vector<CrossWrite>& cross) const {
     const std::int32_t a0 = near_first[b0], a1 = near_first[b1];
@@ -162,6 +173,11 @@ struct Pass {
     std::int32_t* out = block.touches.data();
     std::int32_t count = 0;
     for (std::int32_t a = a0; a < a1; ++a) {  // one loop over the pairs: no exit to mispredict per grain
+      if constexpr (kStream) {
+        const Index ahead = near_j[std::min(a + kAhead, a1 - 1)];
+        __builtin_prefetch(&x[ahead]);
+        __builtin_prefetch(&r[ahead]);
+      }
       const std::int32_t k = near_pair[a];
       const Index p = near_i[a], q = near_j[a];
       Vec3 d;
@@ -187,6 +203,8 @@ struct Pass {
 
   // The contact laws of the block's touching pairs, as their i sees them, two at a time (see
   // sim/lanes.hpp); the springs go back to the records (across ranges, to the cross writes).
+  // kStream: the partners' sums, which add_touches will read and write, are prefetched.
+  template <bool kStream>
   void evaluate_touches(std::int64_t end, Block& block, std::vector<CrossWrite>& cross) const {
     const std::int32_t count = block.count;
     if (block.shares.size() < std::size_t(count)) block.shares.resize(count);
@@ -194,6 +212,12 @@ struct Pass {
     for (; n + 1 < count; n += 2) {
       const std::int32_t k0 = block.touches[n], k1 = block.touches[n + 1];
       const Index p0 = i_of[k0], q0 = j_of[k0], p1 = i_of[k1], q1 = j_of[k1];
+      if constexpr (kStream) {
+        for (const Index q : {q0, q1}) {
+          __builtin_prefetch(&force_sum[q], 1);
+          __builtin_prefetch(&torque_sum[q], 1);
+        }
+      }
       // As the test found them: a few operations, not 40 bytes a pair kept.
       const Vec3x2 d = pack(shifts.separation(x[p0], x[q0], image[k0]), shifts.separation(x[p1], x[q1], image[k1]));
       Vec3x2 spring = pack(shear[k0], shear[k1]);
@@ -270,19 +294,85 @@ struct Pass {
     }
   }
 
-  // Kicks grain p to t and on to t + dt/2, drifts it to t + dt; returns the square of the drift's
-  // speed.
-  double integrate(std::int64_t p, const Vec3& f, const Vec3& tq) const {
-    const double h = 0.5 * dt;
-    const Vec3 v = vh[p] + first_kick_s * inv_m[p] * f;
-    const Vec3 w = wh[p] + first_kick_s * inv_i[p] * tq;
-    Vec3 v_released = v;
-    if (release) v_released.x() += release_m_s;
-    const Vec3 v_next = v_released + h * inv_m[p] * f;
-    vh_out[p] = v_next;
-    wh_out[p] = w + h * inv_i[p] * tq;
-    x_out[p] = x[p] + dt * v_next;
+  // Velocity Verlet for grain p from its sums: the kick to t, the block's velocity at the
+  // release, the half kick to t + dt/2 and the drift to t + dt; returns the square of the drift's
+  // speed. kOrdinary: an ordinary step (see `ordinary`), whose two kicks are one product added
+  // twice and which has no release to test; the first pass and the release step take the general
+  // expression, which gives the same bits for an ordinary step.
+  template <bool kOrdinary>
+  [[gnu::always_inline]] double integrate(std::int64_t p, Vec3& v_next, Vec3& w_next, Vec3& x_next) const {
+    const Vec3 &f = force_sum[p], &tq = torque_sum[p];
+    const double h = 0.5 * dt, kick_v = h * inv_m[p], kick_w = h * inv_i[p];
+    if constexpr (kOrdinary) {
+      const Vec3 dv = kick_v * f, dw = kick_w * tq;
+      v_next = (vh[p] + dv) + dv;
+      w_next = (wh[p] + dw) + dw;
+    } else {
+      Vec3 v = vh[p] + first_kick_s * inv_m[p] * f;
+      if (release) v.x() += release_m_s;
+      v_next = v + kick_v * f;
+      w_next = (wh[p] + first_kick_s * inv_i[p] * tq) + kick_w * tq;
+    }
+    x_next = x[p] + dt * v_next;
     return v_next.squaredNorm();
+  }
+
+  // Two consecutive grains' vectors (lanes a, b), from an address aligned to 16 bytes, written
+  // around the cache: three non-temporal 16-byte stores.
+  static void stream_two(Vec3* out, const Vec3& a, const Vec3& b) {
+    double* o = out->data();
+    _mm_stream_pd(o, _mm_set_pd(a.y(), a.x()));
+    _mm_stream_pd(o + 2, _mm_set_pd(b.x(), a.z()));
+    _mm_stream_pd(o + 4, _mm_set_pd(b.z(), b.y()));
+  }
+
+  // Integrates grains [b0, b1) and resets their sums for the next pass; returns the square of the
+  // fastest drift. kStream: the next kinematics are written around the cache, two grains at a time
+  // from an even one (the arrays are 16-byte aligned, see streams), which saves reading each line
+  // from memory before writing it over.
+  template <bool kOrdinary, bool kStream>
+  double integrate_block(std::int64_t b0, std::int64_t b1) const {
+    double speed2 = 0;
+    Vec3 v[2], w[2], xn[2];
+    auto kinematics = [&](std::int64_t p, int lane) {
+      speed2 = std::max(speed2, integrate<kOrdinary>(p, v[lane], w[lane], xn[lane]));
+      force_sum[p] = weight_n(gravity, inv_m[p]);  // the next pass's start
+      torque_sum[p].setZero();
+    };
+    auto store = [&](std::int64_t p) {
+      kinematics(p, 0);
+      vh_out[p] = v[0], wh_out[p] = w[0], x_out[p] = xn[0];
+    };
+    std::int64_t p = b0;
+    if constexpr (kStream) {
+      if (p < b1 && p % 2 != 0) store(p++);
+      for (; p + 1 < b1; p += 2) {
+        kinematics(p, 0), kinematics(p + 1, 1);
+        stream_two(vh_out + p, v[0], v[1]);
+        stream_two(wh_out + p, w[0], w[1]);
+        stream_two(x_out + p, xn[0], xn[1]);
+      }
+    }
+    for (; p < b1; ++p) store(p);
+    return speed2;
+  }
+
+  // One thread's range [begin, end), a block at a time; returns the square of the fastest drift.
+  template <bool kStream>
+  double sweep(std::int64_t begin, std::int64_t end, Block& block, std::vector<CrossWrite>& cross) const {
+    double speed2 = 0;
+    for (std::int64_t b0 = begin; b0 < end; b0 += kBlock) {
+      const std::int64_t b1 = std::min(end, b0 + kBlock);
+      find_touches<kStream>(b0, b1, end, block, cross);
+      evaluate_touches<kStream>(end, block, cross);
+      add_touches(end, block);
+      wall_contacts(b0, b1);
+      const double block_speed2 =
+          ordinary ? integrate_block<true, kStream>(b0, b1) : integrate_block<false, false>(b0, b1);
+      speed2 = std::max(speed2, block_speed2);
+    }
+    if constexpr (kStream) _mm_sfence();  // the streamed stores reach memory before the threads meet
+    return speed2;
   }
 };
 
@@ -291,6 +381,37 @@ void reset_sums(const Model& model, State& s) {
   s.force_sum_n.resize(s.size());
   s.torque_sum_nm.assign(s.size(), Vec3::Zero());
   for (std::size_t p = 0; p < s.size(); ++p) s.force_sum_n[p] = weight_n(model.gravity_m_s2, s.inv_mass_kg[p]);
+}
+
+// The size of the largest cache, as the kernel reports it for the first CPU [bytes]; 8 MiB where
+// it does not (the size only chooses how the pass meets memory, never what it computes).
+std::size_t last_level_cache_bytes() {
+  static const std::size_t bytes = [] {
+    std::size_t largest = 0;
+    for (int index = 0; index < 8; ++index) {
+      std::ifstream in("/sys/devices/system/cpu/cpu0/cache/index" + std::to_string(index) + "/size");
+      std::size_t kib = 0;
+      char unit = 0;
+      if (in >> kib >> unit && unit == 'K') largest = std::max(largest, kib * 1024);
+    }
+    return largest > 0 ? largest : std::size_t(8) << 20;
+  }();
+  return bytes;
+}
+
+// Whether the pass streams the grains from memory: the state outgrows the largest cache, so each
+// pass reads it from memory and writes it back. The pass then prefetches the partners it is about
+// to read, and writes the next kinematics around the cache; in the cache both cost more than they
+// save (BENCHMARKS.md, session 13). The bits are the same either way.
+bool streams(const Model& model, const State& s) {
+  auto aligned = [](const std::vector<Vec3>& v) { return reinterpret_cast<std::uintptr_t>(v.data()) % 16 == 0; };
+  if (!aligned(s.v_half_prev_m_s) || !aligned(s.w_half_prev_rad_s) || !aligned(s.x_next_m)) return false;
+  switch (model.streaming) {
+    case Model::Streaming::never: return false;
+    case Model::Streaming::always: return true;
+    case Model::Streaming::by_cache_size: break;
+  }
+  return state_bytes(s) > last_level_cache_bytes();
 }
 
 // moved_m: how far any grain may be from where the lists were built, before the pass's drift.
@@ -306,6 +427,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   ContactList& C = s.contacts;
   WallPairList& W = s.wall_pairs;
   const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release,
+                    !release && first_kick_s == 0.5 * model.dt_s,
                     model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
                     C.second.data(), C.second_pair.data(), C.near_first.data(), C.near_pair.data(),
                     C.near_i.data(), C.near_j.data(), C.near_image.data(), C.i.data(),
@@ -316,6 +438,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
                     s.force_sum_n.data(), s.torque_sum_nm.data(),
                     s.v_half_prev_m_s.data(), s.w_half_prev_rad_s.data(), s.x_next_m.data()};
   const std::int64_t n = std::int64_t(s.size());
+  const bool stream = streams(model, s);
   double speed2 = 0;  // of the fastest drift
   std::vector<double> busy_s(omp_get_max_threads(), 0.0);
   int running = 1;
@@ -331,18 +454,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     thread_local Pass::Block block;
     cross.clear();
     pass.pairs_from_earlier_ranges(begin, end);
-    for (std::int64_t b0 = begin; b0 < end; b0 += Pass::kBlock) {
-      const std::int64_t b1 = std::min(end, b0 + Pass::kBlock);
-      pass.find_touches(b0, b1, end, block, cross);
-      pass.evaluate_touches(end, block, cross);
-      pass.add_touches(end, block);
-      pass.wall_contacts(b0, b1);
-      for (std::int64_t p = b0; p < b1; ++p) {
-        speed2 = std::max(speed2, pass.integrate(p, pass.force_sum[p], pass.torque_sum[p]));
-        pass.force_sum[p] = weight_n(pass.gravity, pass.inv_m[p]);  // the next pass's start
-        pass.torque_sum[p].setZero();
-      }
-    }
+    speed2 = stream ? pass.sweep<true>(begin, end, block, cross) : pass.sweep<false>(begin, end, block, cross);
     busy_s[thread] = omp_get_wtime() - start_s;
 #pragma omp barrier
     // Every j has read the records it needed: the pairs across ranges take their new state.

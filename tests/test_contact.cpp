@@ -277,6 +277,43 @@ TEST_CASE("the near pairs leave out only pairs that are apart", "[contact][deter
   CHECK(widenings > 10);
 }
 
+// Past the largest cache the pass prefetches the partners it is about to read and writes the next
+// kinematics around the cache, two grains at a time from an even one (sim/step.cpp). Twin runs of
+// the settling heap, one streaming at every pass and one never, on one thread and on two whose
+// ranges meet at odd and even grains, must end with the same bits.
+TEST_CASE("streaming the grains from memory changes no bits", "[contact][determinism]") {
+  const Heap heap = settling_heap();
+  Model streamed = heap.model, cached = heap.model;
+  streamed.streaming = Model::Streaming::always;
+  cached.streaming = Model::Streaming::never;
+  const int before = omp_get_max_threads();
+  for (const int threads : {1, 2}) {
+    omp_set_num_threads(threads);
+    State a = heap.state(), b = heap.state();
+    initialize(streamed, a);
+    initialize(cached, b);
+    std::int64_t misaligned = 0, odd_starts = 0;  // the pass streams only into 16-byte aligned arrays
+    std::int64_t touching = 0;
+    for (int k = 1; k <= 8000; ++k) {
+      const double second_start = (k % 2 ? 201.0 : 200.0) / double(a.size());
+      a.split.start_fraction = b.split.start_fraction = {0.0, second_start, 1.0};
+      odd_starts += threads == 2 && a.split.begin(std::int64_t(a.size()), 1, 2) % 2 != 0;
+      step(streamed, a);
+      step(cached, b);
+      for (const auto* v : {&a.v_half_prev_m_s, &a.w_half_prev_rad_s, &a.x_next_m})
+        misaligned += reinterpret_cast<std::uintptr_t>(v->data()) % 16 != 0;
+      for (const std::uint8_t t : a.contacts.touching) touching += t;
+    }
+    INFO(threads << " threads: touching pairs summed over the steps " << touching
+                 << ", ranges meeting at an odd grain " << odd_starts << " times, rebuilds " << a.rebuilds);
+    CHECK(misaligned == 0);
+    CHECK(touching > 100000);
+    CHECK(odd_starts == (threads == 2 ? 4000 : 0));
+    CHECK(state_hash(a) == state_hash(b));
+  }
+  omp_set_num_threads(before);
+}
+
 // The pass bounds how far the grains have drifted from the lists' build (the fastest grain's
 // speed times dt, step after step) rather than reading where each was built; the distance itself
 // is measured when the bound calls for a rebuild. The bound must never fall short, and the lists
