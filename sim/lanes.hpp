@@ -82,4 +82,38 @@ inline double squared_norm(const Vec3& a) { return a.squaredNorm(); }
 inline Lanes2 dot(const Vec3x2& a, const Vec3x2& b) { return (a.x() * b.x() + a.y() * b.y()) + a.z() * b.z(); }
 inline Lanes2 squared_norm(const Vec3x2& a) { return dot(a, a); }
 
+// Two consecutive grains' vectors as they lie in an array of Vec3, in three registers:
+// (x0 y0 | z0 x1 | y1 z1). The integration takes grains two at a time so: it reads and writes
+// whole registers, with no shuffles, and each component gets the operation the Vec3 code gives it.
+struct Row2 {
+  __m128d a, b, c;
+  static Row2 load(const Vec3* v) {
+    const double* d = v->data();
+    return {_mm_loadu_pd(d), _mm_loadu_pd(d + 2), _mm_loadu_pd(d + 4)};
+  }
+  // Two grains' vectors, each the same: (v0 v1 | v2 v0 | v1 v2).
+  static Row2 twice(const Vec3& v) { return {_mm_set_pd(v.y(), v.x()), _mm_set_pd(v.x(), v.z()), _mm_set_pd(v.z(), v.y())}; }
+  // Two grains' scalars (s0, s1), over their components: (s0 s0 | s0 s1 | s1 s1).
+  static Row2 spread(Lanes2 s) { return {_mm_unpacklo_pd(s.v, s.v), s.v, _mm_unpackhi_pd(s.v, s.v)}; }
+  void store(Vec3* out) const {
+    double* o = out->data();
+    _mm_storeu_pd(o, a), _mm_storeu_pd(o + 2, b), _mm_storeu_pd(o + 4, c);
+  }
+  // Written around the cache (non-temporal stores): out must be 16-byte aligned.
+  void stream(Vec3* out) const {
+    double* o = out->data();
+    _mm_stream_pd(o, a), _mm_stream_pd(o + 2, b), _mm_stream_pd(o + 4, c);
+  }
+  // The two grains' squared norms, (x0^2 + y0^2) + z0^2 and (y1^2 + z1^2) + x1^2: an order of
+  // its own for the second, so they serve for bounds only.
+  Lanes2 squared_norms() const {
+    const __m128d aa = _mm_mul_pd(a, a), cc = _mm_mul_pd(c, c);
+    return Lanes2(_mm_add_pd(_mm_add_pd(_mm_unpacklo_pd(aa, cc), _mm_unpackhi_pd(aa, cc)), _mm_mul_pd(b, b)));
+  }
+};
+inline Row2 operator+(const Row2& p, const Row2& q) { return {_mm_add_pd(p.a, q.a), _mm_add_pd(p.b, q.b), _mm_add_pd(p.c, q.c)}; }
+inline Row2 operator*(const Row2& p, const Row2& q) { return {_mm_mul_pd(p.a, q.a), _mm_mul_pd(p.b, q.b), _mm_mul_pd(p.c, q.c)}; }
+inline Row2 operator/(const Row2& p, const Row2& q) { return {_mm_div_pd(p.a, q.a), _mm_div_pd(p.b, q.b), _mm_div_pd(p.c, q.c)}; }
+inline Row2 operator*(double s, const Row2& q) { return Row2::spread(Lanes2(s)) * q; }
+
 }  // namespace flume

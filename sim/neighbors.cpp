@@ -131,18 +131,17 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   C.near_gap_m = all ? std::numeric_limits<double>::infinity() : gap_m;
   C.near_first.resize(n + 1);
   C.near_first[0] = 0;
-  C.near_pair.clear(), C.near_i.clear(), C.near_j.clear(), C.near_image.clear();
+  C.near.clear();
   for (std::size_t p = 0; p < n; ++p) {
     for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
       const Index q = C.j[k];
       const double reach = s.r_m[p] + s.r_m[q] + gap_m;
       if (all || C.touching[k] ||
           shifts.separation(s.x_at_build_m[p], s.x_at_build_m[q], C.image[k]).squaredNorm() < reach * reach) {
-        C.near_pair.push_back(k), C.near_i.push_back(Index(p)), C.near_j.push_back(q);
-        C.near_image.push_back(C.image[k]);
+        C.near.push_back({k, Index(p), q, C.image[k]});
       }
     }
-    C.near_first[p + 1] = std::int32_t(C.near_pair.size());
+    C.near_first[p + 1] = std::int32_t(C.near.size());
   }
 }
 

@@ -42,9 +42,12 @@ struct ContactList {
   std::vector<std::int32_t> second_pair;  // the pair, an index into the per-pair arrays
   // The near pairs, which the pass tests as i (sim/neighbors.hpp), by grain (CSR), in pair order:
   std::vector<std::int32_t> near_first;  // (n + 1): grain p's are [near_first[p], near_first[p + 1])
-  std::vector<std::int32_t> near_pair;   // the pair
-  std::vector<Index> near_i, near_j;     // its grains and image flags, copied so that the tests read
-  std::vector<std::uint8_t> near_image;  // one stream, not three pair arrays through the pair
+  struct Near {  // a near pair: the pair, with its grains and image flags copied so that the tests
+    std::int32_t pair;  // read one stream, not three pair arrays through the pair
+    Index i, j;
+    std::uint8_t image;
+  };
+  std::vector<Near> near;
   double near_gap_m = 0;  // near: the pairs whose gap at the build was under this, and the touching ones
   std::size_t pairs() const { return j.size(); }
 

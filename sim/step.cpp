@@ -1,6 +1,6 @@
 #include "sim/step.hpp"
 
-#include <emmintrin.h>  // _mm_stream_pd, _mm_sfence
+#include <emmintrin.h>  // _mm_sfence
 #include <omp.h>
 
 #include <algorithm>
@@ -66,14 +66,13 @@ struct Pass {
     typename V::Scalar r, inv_m;
   };
   // A block of grains is taken in sweeps, each one flat loop: the overlap tests of its pairs,
-  // the contact laws of the touching ones, their shares and the wall contacts added to the sums,
+  // the contact laws of the touching ones with their shares added to the sums, the wall contacts,
   // then the integration. No sweep has an inner loop whose length changes from grain to grain
   // (a mispredicted exit each), and the contact laws of different pairs, independent of each
   // other, can overlap their chains of divisions and roots. Each sum still takes its terms in
   // the order a grain-by-grain loop would.
   struct Block {
     std::vector<std::int32_t> touches;  // the touching pairs, in pair order (room for all the block's, plus one)
-    std::vector<Share> shares;          // touches[n]'s share, for its i
     std::int32_t count = 0;             // touching pairs
   };
   static constexpr std::int64_t kBlock = 64;  // grains
@@ -86,9 +85,8 @@ struct Pass {
   Vec3 gravity;
   ContactLaw gg, gw;
   ImageShifts shifts;
-  const std::int32_t *second, *second_pair, *near_first, *near_pair;
-  const Index *near_i, *near_j;
-  const std::uint8_t* near_image;
+  const std::int32_t *second, *second_pair, *near_first;
+  const ContactList::Near* near;
   const Index *i_of, *j_of, *second_i;
   const std::uint8_t* image;
   std::uint8_t* touching;
@@ -174,15 +172,16 @@ struct Pass {
     std::int32_t count = 0;
     for (std::int32_t a = a0; a < a1; ++a) {  // one loop over the pairs: no exit to mispredict per grain
       if constexpr (kStream) {
-        const Index ahead = near_j[std::min(a + kAhead, a1 - 1)];
+        const Index ahead = near[std::min(a + kAhead, a1 - 1)].j;
         __builtin_prefetch(&x[ahead]);
         __builtin_prefetch(&r[ahead]);
       }
-      const std::int32_t k = near_pair[a];
-      const Index p = near_i[a], q = near_j[a];
+      const ContactList::Near& pair = near[a];
+      const std::int32_t k = pair.pair;
+      const Index p = pair.i, q = pair.j;
       Vec3 d;
       double dist2;
-      const bool hit = overlap(p, q, near_image[a], d, dist2);
+      const bool hit = overlap(p, q, pair.image, d, dist2);
       out[count] = k;  // written always, kept when touching: no branch to mispredict
       count += hit;
       // Both tests taken, not one after the other: hit holds for about one near pair in four, with
@@ -203,11 +202,11 @@ struct Pass {
 
   // The contact laws of the block's touching pairs, as their i sees them, two at a time (see
   // sim/lanes.hpp); the springs go back to the records (across ranges, to the cross writes).
-  // kStream: the partners' sums, which add_touches will read and write, are prefetched.
+  // Their shares are added to the sums as each pair is done (add_share). kStream: the partners'
+  // sums are prefetched.
   template <bool kStream>
   void evaluate_touches(std::int64_t end, Block& block, std::vector<CrossWrite>& cross) const {
     const std::int32_t count = block.count;
-    if (block.shares.size() < std::size_t(count)) block.shares.resize(count);
     std::int32_t n = 0;
     for (; n + 1 < count; n += 2) {
       const std::int32_t k0 = block.touches[n], k1 = block.touches[n + 1];
@@ -222,7 +221,8 @@ struct Pass {
       const Vec3x2 d = pack(shifts.separation(x[p0], x[q0], image[k0]), shifts.separation(x[p1], x[q1], image[k1]));
       Vec3x2 spring = pack(shear[k0], shear[k1]);
       const ShareOf<Vec3x2> c = evaluate(grain(p0, p1), grain(q0, q1), d, squared_norm(d), spring);
-      for (int l = 0; l < 2; ++l) block.shares[n + l] = {lane(c.force_n, l), lane(c.torque_nm, l), lane(c.lever_torque_nm, l)};
+      add_share(p0, q0, end, {lane(c.force_n, 0), lane(c.torque_nm, 0), lane(c.lever_torque_nm, 0)});
+      add_share(p1, q1, end, {lane(c.force_n, 1), lane(c.torque_nm, 1), lane(c.lever_torque_nm, 1)});
       keep_spring(k0, q0, end, lane(spring, 0), cross);
       keep_spring(k1, q1, end, lane(spring, 1), cross);
     }
@@ -233,7 +233,7 @@ struct Pass {
       double dist2;
       overlap(p, q, image[k], d, dist2);
       Vec3 spring = shear[k];
-      block.shares[n] = evaluate(grain(p), grain(q), d, dist2, spring);
+      add_share(p, q, end, evaluate(grain(p), grain(q), d, dist2, spring));
       keep_spring(k, q, end, spring, cross);
     }
   }
@@ -248,20 +248,15 @@ struct Pass {
     }
   }
 
-  // The block's touching pairs, added to their i's sums, and to their j's when j is in this range
-  // (end). In pair order, so that each sum takes its terms in the order a grain-by-grain loop
-  // would: a grain's pairs as j (all from earlier grains) before its own.
-  void add_touches(std::int64_t end, const Block& block) const {
-    for (std::int32_t n = 0; n < block.count; ++n) {
-      const Share& c = block.shares[n];
-      const std::int32_t k = block.touches[n];
-      const Index p = i_of[k], q = j_of[k];
-      force_sum[p] += c.force_n;
-      torque_sum[p] += c.torque_nm;
-      if (for_both(q, end)) {
-        force_sum[q] -= c.force_n;
-        torque_sum[q] -= c.lever_torque_nm;
-      }
+  // The share of the touching pair of grains p and q, as p evaluated it, added to p's sum, and to
+  // q's when q is in this range (end). In pair order, so that each sum takes its terms in the
+  // order a grain-by-grain loop would: a grain's pairs as j (all from earlier grains) before its own.
+  void add_share(Index p, Index q, std::int64_t end, const Share& c) const {
+    force_sum[p] += c.force_n;
+    torque_sum[p] += c.torque_nm;
+    if (for_both(q, end)) {
+      force_sum[q] -= c.force_n;
+      torque_sum[q] -= c.lever_torque_nm;
     }
   }
 
@@ -296,64 +291,75 @@ struct Pass {
 
   // Velocity Verlet for grain p from its sums: the kick to t, the block's velocity at the
   // release, the half kick to t + dt/2 and the drift to t + dt; returns the square of the drift's
-  // speed. kOrdinary: an ordinary step (see `ordinary`), whose two kicks are one product added
-  // twice and which has no release to test; the first pass and the release step take the general
-  // expression, which gives the same bits for an ordinary step.
-  template <bool kOrdinary>
-  [[gnu::always_inline]] double integrate(std::int64_t p, Vec3& v_next, Vec3& w_next, Vec3& x_next) const {
+  // speed. The first pass and the release step take this general expression; an ordinary step
+  // takes ordinary_kick_and_drift, two grains at a time, which gives the same bits.
+  double integrate(std::int64_t p, Vec3& v_next, Vec3& w_next, Vec3& x_next) const {
     const Vec3 &f = force_sum[p], &tq = torque_sum[p];
     const double h = 0.5 * dt, kick_v = h * inv_m[p], kick_w = h * inv_i[p];
-    if constexpr (kOrdinary) {
-      const Vec3 dv = kick_v * f, dw = kick_w * tq;
-      v_next = (vh[p] + dv) + dv;
-      w_next = (wh[p] + dw) + dw;
-    } else {
-      Vec3 v = vh[p] + first_kick_s * inv_m[p] * f;
-      if (release) v.x() += release_m_s;
-      v_next = v + kick_v * f;
-      w_next = (wh[p] + first_kick_s * inv_i[p] * tq) + kick_w * tq;
-    }
+    Vec3 v = vh[p] + first_kick_s * inv_m[p] * f;
+    if (release) v.x() += release_m_s;
+    v_next = v + kick_v * f;
+    w_next = (wh[p] + first_kick_s * inv_i[p] * tq) + kick_w * tq;
     x_next = x[p] + dt * v_next;
     return v_next.squaredNorm();
   }
 
-  // Two consecutive grains' vectors (lanes a, b), from an address aligned to 16 bytes, written
-  // around the cache: three non-temporal 16-byte stores.
-  static void stream_two(Vec3* out, const Vec3& a, const Vec3& b) {
-    double* o = out->data();
-    _mm_stream_pd(o, _mm_set_pd(a.y(), a.x()));
-    _mm_stream_pd(o + 2, _mm_set_pd(b.x(), a.z()));
-    _mm_stream_pd(o + 4, _mm_set_pd(b.z(), b.y()));
+  // The same for an ordinary step (see `ordinary`): its two kicks are one product added twice,
+  // and there is no release. V: Vec3 with S = double for one grain; Row2 for two, S too.
+  template <class V, class S>
+  [[gnu::always_inline]] void ordinary_kick_and_drift(const V& vh_p, const V& wh_p, const V& x_p, const V& f, const V& tq,
+                                                      const S& kick_v, const S& kick_w, V& v_next, V& w_next,
+                                                      V& x_next) const {
+    const V dv = kick_v * f, dw = kick_w * tq;
+    v_next = (vh_p + dv) + dv;
+    w_next = (wh_p + dw) + dw;
+    x_next = x_p + dt * v_next;
   }
 
   // Integrates grains [b0, b1) and resets their sums for the next pass; returns the square of the
-  // fastest drift. kStream: the next kinematics are written around the cache, two grains at a time
-  // from an even one (the arrays are 16-byte aligned, see streams), which saves reading each line
-  // from memory before writing it over.
+  // fastest drift. An ordinary step takes the grains two at a time from an even one, in whole
+  // registers (sim/lanes.hpp). kStream: it then writes the next kinematics around the cache (the
+  // arrays are 16-byte aligned, see streams), which saves reading each line from memory before
+  // writing it over.
   template <bool kOrdinary, bool kStream>
   double integrate_block(std::int64_t b0, std::int64_t b1) const {
     double speed2 = 0;
-    Vec3 v[2], w[2], xn[2];
-    auto kinematics = [&](std::int64_t p, int lane) {
-      speed2 = std::max(speed2, integrate<kOrdinary>(p, v[lane], w[lane], xn[lane]));
+    auto one = [&](std::int64_t p) {
+      if constexpr (kOrdinary) {
+        const double h = 0.5 * dt;
+        ordinary_kick_and_drift(vh[p], wh[p], x[p], force_sum[p], torque_sum[p], h * inv_m[p], h * inv_i[p], vh_out[p],
+                                wh_out[p], x_out[p]);
+        speed2 = std::max(speed2, vh_out[p].squaredNorm());
+      } else {
+        speed2 = std::max(speed2, integrate(p, vh_out[p], wh_out[p], x_out[p]));
+      }
       force_sum[p] = weight_n(gravity, inv_m[p]);  // the next pass's start
       torque_sum[p].setZero();
     };
-    auto store = [&](std::int64_t p) {
-      kinematics(p, 0);
-      vh_out[p] = v[0], wh_out[p] = w[0], x_out[p] = xn[0];
-    };
     std::int64_t p = b0;
-    if constexpr (kStream) {
-      if (p < b1 && p % 2 != 0) store(p++);
+    if constexpr (kOrdinary) {
+      if (p < b1 && p % 2 != 0) one(p++);
+      const Lanes2 h(0.5 * dt);
+      const Row2 gravity2 = Row2::twice(gravity), zero = Row2::twice(Vec3::Zero());
+      Lanes2 fastest(0.0);
       for (; p + 1 < b1; p += 2) {
-        kinematics(p, 0), kinematics(p + 1, 1);
-        stream_two(vh_out + p, v[0], v[1]);
-        stream_two(wh_out + p, w[0], w[1]);
-        stream_two(x_out + p, xn[0], xn[1]);
+        const Lanes2 inv_m_p(_mm_loadu_pd(inv_m + p)), inv_i_p(_mm_loadu_pd(inv_i + p));
+        const Row2 kick_v = Row2::spread(h * inv_m_p), kick_w = Row2::spread(h * inv_i_p);
+        Row2 v, w, xn;
+        ordinary_kick_and_drift(Row2::load(vh + p), Row2::load(wh + p), Row2::load(x + p), Row2::load(force_sum + p),
+                                Row2::load(torque_sum + p), kick_v, kick_w, v, w, xn);
+        fastest = Lanes2(_mm_max_pd(fastest.v, v.squared_norms().v));
+        if constexpr (kStream) {
+          v.stream(vh_out + p), w.stream(wh_out + p), xn.stream(x_out + p);
+        } else {
+          v.store(vh_out + p), w.store(wh_out + p), xn.store(x_out + p);
+        }
+        (gravity2 / Row2::spread(inv_m_p)).store(force_sum + p);  // weight_n's expression
+        zero.store(torque_sum + p);
       }
+      speed2 = std::max({speed2, fastest.lane(0), fastest.lane(1)});
     }
-    for (; p < b1; ++p) store(p);
+    for (; p < b1; ++p) one(p);
     return speed2;
   }
 
@@ -365,7 +371,6 @@ struct Pass {
       const std::int64_t b1 = std::min(end, b0 + kBlock);
       find_touches<kStream>(b0, b1, end, block, cross);
       evaluate_touches<kStream>(end, block, cross);
-      add_touches(end, block);
       wall_contacts(b0, b1);
       const double block_speed2 =
           ordinary ? integrate_block<true, kStream>(b0, b1) : integrate_block<false, false>(b0, b1);
@@ -429,8 +434,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release,
                     !release && first_kick_s == 0.5 * model.dt_s,
                     model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
-                    C.second.data(), C.second_pair.data(), C.near_first.data(), C.near_pair.data(),
-                    C.near_i.data(), C.near_j.data(), C.near_image.data(), C.i.data(),
+                    C.second.data(), C.second_pair.data(), C.near_first.data(), C.near.data(), C.i.data(),
                     C.j.data(), C.second_i.data(), C.image.data(), C.touching.data(), C.shear_m.data(),
                     W.start.data(), W.p.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(), s.r_m.data(),

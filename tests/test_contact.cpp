@@ -265,9 +265,9 @@ TEST_CASE("the near pairs leave out only pairs that are apart", "[contact][deter
     const std::int64_t builds_before = near.rebuilds;
     step(heap.model, near);
     step(every_pair, all);
-    REQUIRE(all.contacts.near_pair.size() == all.contacts.pairs());
+    REQUIRE(all.contacts.near.size() == all.contacts.pairs());
     listed += std::int64_t(near.contacts.pairs());
-    tested += std::int64_t(near.contacts.near_pair.size());
+    tested += std::int64_t(near.contacts.near.size());
     widenings += near.rebuilds == builds_before && near.contacts.near_gap_m > gap_before_m;
   }
   INFO("pairs listed " << listed << ", tested " << tested << ", widenings " << widenings << ", builds "
@@ -280,13 +280,17 @@ TEST_CASE("the near pairs leave out only pairs that are apart", "[contact][deter
 // Past the largest cache the pass prefetches the partners it is about to read and writes the next
 // kinematics around the cache, two grains at a time from an even one (sim/step.cpp). Twin runs of
 // the settling heap, one streaming at every pass and one never, on one thread and on two whose
-// ranges meet at odd and even grains, must end with the same bits.
+// ranges meet at odd and even grains, must end with the same bits. The integration takes the
+// grains two at a time from an even one, and a grain left alone at either end of a range by itself:
+// where the ranges meet at an odd grain, grains 200 and 201 are integrated one at a time, which one
+// thread integrates as a pair. So the runs on one thread and on two must end with the same bits too.
 TEST_CASE("streaming the grains from memory changes no bits", "[contact][determinism]") {
   const Heap heap = settling_heap();
   Model streamed = heap.model, cached = heap.model;
   streamed.streaming = Model::Streaming::always;
   cached.streaming = Model::Streaming::never;
   const int before = omp_get_max_threads();
+  std::vector<std::uint64_t> end_hashes;
   for (const int threads : {1, 2}) {
     omp_set_num_threads(threads);
     State a = heap.state(), b = heap.state();
@@ -310,7 +314,9 @@ TEST_CASE("streaming the grains from memory changes no bits", "[contact][determi
     CHECK(touching > 100000);
     CHECK(odd_starts == (threads == 2 ? 4000 : 0));
     CHECK(state_hash(a) == state_hash(b));
+    end_hashes.push_back(state_hash(a));
   }
+  CHECK(end_hashes[0] == end_hashes[1]);
   omp_set_num_threads(before);
 }
 

@@ -189,7 +189,7 @@ EngineRun time_engine(const Bed& bed, int steps) {
   std::size_t touching = 0;
   for (std::uint8_t t : C.touching) touching += t;
   const double n = double(s.size());
-  return {seconds, T, state_hash(s), double(C.pairs()) / n, double(C.near_pair.size()) / n, double(touching) / n};
+  return {seconds, T, state_hash(s), double(C.pairs()) / n, double(C.near.size()) / n, double(touching) / n};
 }
 
 std::string fill_template(std::string text, const std::vector<std::pair<std::string, std::string>>& values) {
