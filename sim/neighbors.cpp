@@ -131,17 +131,32 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   C.near_gap_m = all ? std::numeric_limits<double>::infinity() : gap_m;
   C.near_first.resize(n + 1);
   C.near_first[0] = 0;
-  C.near.clear();
-  for (std::size_t p = 0; p < n; ++p) {
-    for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
-      const Index q = C.j[k];
-      const double reach = s.r_m[p] + s.r_m[q] + gap_m;
-      if (all || C.touching[k] ||
-          shifts.separation(s.x_at_build_m[p], s.x_at_build_m[q], C.image[k]).squaredNorm() < reach * reach) {
-        C.near.push_back({k, Index(p), q, C.image[k]});
+  // Each thread takes a contiguous range of grains, counting from 0; the parts are then joined in
+  // order, so the list is the same whatever the thread count.
+  std::vector<std::vector<ContactList::Near>> parts(omp_get_max_threads());
+  int used = 1;
+#pragma omp parallel
+  {
+    const int thread = omp_get_thread_num(), threads = omp_get_num_threads();
+    if (thread == 0) used = threads;
+    std::vector<ContactList::Near>& part = parts[thread];
+    for (std::size_t p = n * thread / threads, end = n * (thread + 1) / threads; p < end; ++p) {
+      for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
+        const Index q = C.j[k];
+        const double reach = s.r_m[p] + s.r_m[q] + gap_m;
+        if (all || C.touching[k] ||
+            shifts.separation(s.x_at_build_m[p], s.x_at_build_m[q], C.image[k]).squaredNorm() < reach * reach) {
+          part.push_back({k, Index(p), q, C.image[k]});
+        }
       }
+      C.near_first[p + 1] = std::int32_t(part.size());
     }
-    C.near_first[p + 1] = std::int32_t(C.near.size());
+  }
+  C.near.clear();
+  for (int thread = 0; thread < used; ++thread) {
+    const std::int32_t before = std::int32_t(C.near.size());
+    for (std::size_t p = n * thread / used, end = n * (thread + 1) / used; p < end; ++p) C.near_first[p + 1] += before;
+    C.near.insert(C.near.end(), parts[thread].begin(), parts[thread].end());
   }
 }
 
@@ -336,8 +351,8 @@ void rebuild_neighbors(const Model& model, State& s) {
             if (skip) continue;
             const Vec3 shift(img[0] * g.len[0], img[1] * g.len[1], 0.0);
             const std::int64_t cell = g.index(cc[0], cc[1], cc[2]);
-            for (std::int32_t jj = cell_start[cell]; jj < cell_start[cell + 1]; ++jj) {
-              if (jj <= i) continue;
+            // The grains are sorted by cell: a cell's partners after i are its grains from i + 1 on.
+            for (std::int32_t jj = std::max(cell_start[cell], std::int32_t(i) + 1); jj < cell_start[cell + 1]; ++jj) {
               const double reach = s.r_m[i] + s.r_m[jj] + skin;
               if ((xi - (s.x_m[jj] + shift)).squaredNorm() >= reach * reach) continue;
               Vec3 sh = Vec3::Zero();
