@@ -135,12 +135,13 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   // order, so the list is the same whatever the thread count.
   std::vector<std::vector<ContactList::Near>> parts(omp_get_max_threads());
   int used = 1;
+  auto first_grain = [n](int thread, int threads) { return n * thread / threads; };  // of a thread's range
 #pragma omp parallel
   {
     const int thread = omp_get_thread_num(), threads = omp_get_num_threads();
     if (thread == 0) used = threads;
     std::vector<ContactList::Near>& part = parts[thread];
-    for (std::size_t p = n * thread / threads, end = n * (thread + 1) / threads; p < end; ++p) {
+    for (std::size_t p = first_grain(thread, threads), end = first_grain(thread + 1, threads); p < end; ++p) {
       for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
         const Index q = C.j[k];
         const double reach = s.r_m[p] + s.r_m[q] + gap_m;
@@ -155,7 +156,8 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   C.near.clear();
   for (int thread = 0; thread < used; ++thread) {
     const std::int32_t before = std::int32_t(C.near.size());
-    for (std::size_t p = n * thread / used, end = n * (thread + 1) / used; p < end; ++p) C.near_first[p + 1] += before;
+    for (std::size_t p = first_grain(thread, used), end = first_grain(thread + 1, used); p < end; ++p)
+      C.near_first[p + 1] += before;
     C.near.insert(C.near.end(), parts[thread].begin(), parts[thread].end());
   }
 }
