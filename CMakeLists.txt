@@ -10,7 +10,23 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 # No -ffast-math: runs must be bit-reproducible and NaN checks must work. -fno-math-errno only
 # lets sqrt be the instruction alone (no errno is read anywhere); results are the same bits.
-set(CMAKE_CXX_FLAGS_RELEASE "-O3 -march=x86-64-v2 -fno-math-errno -DNDEBUG")
+# The instruction set: x86-64-v3 (AVX2) where the machine that builds can run it, which lets the
+# pass take four contacts at a time (sim/lanes.hpp), else x86-64-v2. Both give the same bits: the
+# lanes make the scalar code's IEEE operations, and contraction into FMA is off (below).
+# FLUME_MARCH overrides the choice.
+include(CheckCSourceRuns)
+set(CMAKE_REQUIRED_FLAGS "-march=x86-64-v3")
+check_c_source_runs("int main(void) { __builtin_cpu_init(); return !__builtin_cpu_supports(\"x86-64-v3\"); }"
+                    FLUME_BUILD_HOST_RUNS_X86_64_V3)
+unset(CMAKE_REQUIRED_FLAGS)
+if(FLUME_BUILD_HOST_RUNS_X86_64_V3)
+  set(FLUME_MARCH_DEFAULT x86-64-v3)
+else()
+  set(FLUME_MARCH_DEFAULT x86-64-v2)
+endif()
+set(FLUME_MARCH ${FLUME_MARCH_DEFAULT} CACHE STRING "the -march the build targets (x86-64-v3 or x86-64-v2)")
+message(STATUS "flume-twin: -march=${FLUME_MARCH}")
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -march=${FLUME_MARCH} -fno-math-errno -DNDEBUG")
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C)

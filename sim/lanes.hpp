@@ -1,15 +1,20 @@
 #pragma once
-// Two contacts at once, one in each lane of an SSE2 register (in every x86-64).
+// Several contacts at once: two in the lanes of an SSE2 register (in every x86-64), four in an
+// AVX register where the build targets AVX (CMakeLists.txt chooses).
 //
 // Why: the contact law of one pair is about 220 instructions, most of them one dependent chain
 // (a root, then divisions), and more than the core's reorder window holds, so touching pairs taken
-// one by one barely overlap. In two lanes two chains run side by side, for about the instructions
-// of one.
+// one by one barely overlap. In lanes the chains run side by side, for about the instructions of
+// one.
 //
 // Each operation here is the IEEE operation the scalar expression makes, and the laws are
-// written once, as templates over the number type (double and Vec3, or Lanes2 and Vec3x2), so
-// each lane holds the bits the scalar code gives. A condition becomes a mask and a select.
+// written once, as templates over the number type (double and Vec3, Lanes2 and Vec3x2, or Lanes4
+// and Vec3x4), so each lane holds the bits the scalar code gives, whatever the lane count. A
+// condition becomes a mask and a select.
 #include <emmintrin.h>  // SSE2
+#ifdef __AVX__
+#include <immintrin.h>
+#endif
 
 #include "sim/types.hpp"
 
@@ -45,6 +50,42 @@ inline Lanes2 select(Mask2 m, Lanes2 if_set, Lanes2 otherwise) {  // bit by bit:
 }
 inline bool any(Mask2 m) { return _mm_movemask_pd(m.bits) != 0; }
 
+#ifdef __AVX__
+// Four contacts at once, in an AVX register, where the build targets AVX (CMakeLists.txt): the
+// same operations as Lanes2, lane for lane, so each lane again holds the scalar code's bits.
+struct Mask4 {
+  __m256d bits;
+};
+
+struct Lanes4 {
+  __m256d v;
+  Lanes4() = default;
+  Lanes4(double s) : v(_mm256_set1_pd(s)) {}  // implicit, as a double literal is in scalar code
+  explicit Lanes4(__m256d x) : v(x) {}
+  static Lanes4 of(double l0, double l1, double l2, double l3) { return Lanes4(_mm256_set_pd(l3, l2, l1, l0)); }
+  double lane(int k) const {
+    alignas(32) double out[4];
+    _mm256_store_pd(out, v);
+    return out[k];
+  }
+
+  Lanes4& operator+=(Lanes4 b) { return *this = Lanes4(_mm256_add_pd(v, b.v)); }
+  Lanes4& operator-=(Lanes4 b) { return *this = Lanes4(_mm256_sub_pd(v, b.v)); }
+  Lanes4& operator*=(Lanes4 b) { return *this = Lanes4(_mm256_mul_pd(v, b.v)); }
+};
+
+inline Lanes4 operator+(Lanes4 a, Lanes4 b) { return Lanes4(_mm256_add_pd(a.v, b.v)); }
+inline Lanes4 operator-(Lanes4 a, Lanes4 b) { return Lanes4(_mm256_sub_pd(a.v, b.v)); }
+inline Lanes4 operator*(Lanes4 a, Lanes4 b) { return Lanes4(_mm256_mul_pd(a.v, b.v)); }
+inline Lanes4 operator/(Lanes4 a, Lanes4 b) { return Lanes4(_mm256_div_pd(a.v, b.v)); }
+inline Lanes4 operator-(Lanes4 a) { return Lanes4(_mm256_xor_pd(a.v, _mm256_set1_pd(-0.0))); }  // the sign bit, as -x
+inline Lanes4 sqrt(Lanes4 a) { return Lanes4(_mm256_sqrt_pd(a.v)); }
+inline Mask4 operator<(Lanes4 a, Lanes4 b) { return {_mm256_cmp_pd(a.v, b.v, _CMP_LT_OQ)}; }  // as _mm_cmplt_pd
+inline Mask4 operator>(Lanes4 a, Lanes4 b) { return {_mm256_cmp_pd(a.v, b.v, _CMP_GT_OQ)}; }
+inline Lanes4 select(Mask4 m, Lanes4 if_set, Lanes4 otherwise) { return Lanes4(_mm256_blendv_pd(otherwise.v, if_set.v, m.bits)); }
+inline bool any(Mask4 m) { return _mm256_movemask_pd(m.bits) != 0; }
+#endif
+
 // The same verbs for one contact, so that a template reads alike for both.
 inline double select(bool c, double if_set, double otherwise) { return c ? if_set : otherwise; }
 inline bool any(bool c) { return c; }
@@ -63,6 +104,17 @@ struct NumTraits<flume::Lanes2> : GenericNumTraits<double> {
   enum { IsComplex = 0, IsInteger = 0, IsSigned = 1, RequireInitialization = 0 };
   enum { ReadCost = 1, AddCost = 1, MulCost = 1 };
 };
+#ifdef __AVX__
+template <>
+struct NumTraits<flume::Lanes4> : GenericNumTraits<double> {
+  using Real = flume::Lanes4;
+  using NonInteger = flume::Lanes4;
+  using Nested = flume::Lanes4;
+  using Literal = flume::Lanes4;
+  enum { IsComplex = 0, IsInteger = 0, IsSigned = 1, RequireInitialization = 0 };
+  enum { ReadCost = 1, AddCost = 1, MulCost = 1 };
+};
+#endif
 }  // namespace Eigen
 
 namespace flume {
@@ -81,6 +133,53 @@ inline double dot(const Vec3& a, const Vec3& b) { return a.dot(b); }
 inline double squared_norm(const Vec3& a) { return a.squaredNorm(); }
 inline Lanes2 dot(const Vec3x2& a, const Vec3x2& b) { return (a.x() * b.x() + a.y() * b.y()) + a.z() * b.z(); }
 inline Lanes2 squared_norm(const Vec3x2& a) { return dot(a, a); }
+
+#ifdef __AVX__
+using Vec3x4 = Eigen::Matrix<Lanes4, 3, 1>;
+
+inline Vec3x4 pack(const Vec3& l0, const Vec3& l1, const Vec3& l2, const Vec3& l3) {
+  return Vec3x4(Lanes4::of(l0.x(), l1.x(), l2.x(), l3.x()), Lanes4::of(l0.y(), l1.y(), l2.y(), l3.y()),
+                Lanes4::of(l0.z(), l1.z(), l2.z(), l3.z()));
+}
+inline Lanes4 dot(const Vec3x4& a, const Vec3x4& b) { return (a.x() * b.x() + a.y() * b.y()) + a.z() * b.z(); }
+inline Lanes4 squared_norm(const Vec3x4& a) { return dot(a, a); }
+#endif
+
+// N contacts at once, for code written once over the lane count: LanesOf<N>::S is their number
+// type and V their vectors (N = 1: double and Vec3); scalars and vectors gather lane l's value
+// from element l, unpack scatters lane l to out[l].
+template <int N>
+struct LanesOf;
+template <>
+struct LanesOf<1> {
+  using S = double;
+  using V = Vec3;
+  static S scalars(const double* s) { return s[0]; }
+  static V vectors(const Vec3* v) { return v[0]; }
+  static void unpack(const V& v, Vec3* out) { out[0] = v; }
+};
+template <>
+struct LanesOf<2> {
+  using S = Lanes2;
+  using V = Vec3x2;
+  static S scalars(const double* s) { return Lanes2::of(s[0], s[1]); }
+  static V vectors(const Vec3* v) { return pack(v[0], v[1]); }
+  static void unpack(const V& v, Vec3* out) { out[0] = lane(v, 0), out[1] = lane(v, 1); }
+};
+#ifdef __AVX__
+template <>
+struct LanesOf<4> {
+  using S = Lanes4;
+  using V = Vec3x4;
+  static S scalars(const double* s) { return Lanes4::of(s[0], s[1], s[2], s[3]); }
+  static V vectors(const Vec3* v) { return pack(v[0], v[1], v[2], v[3]); }
+  static void unpack(const V& v, Vec3* out) {
+    alignas(32) double c[3][4];
+    _mm256_store_pd(c[0], v.x().v), _mm256_store_pd(c[1], v.y().v), _mm256_store_pd(c[2], v.z().v);
+    for (int k = 0; k < 4; ++k) out[k] = Vec3(c[0][k], c[1][k], c[2][k]);
+  }
+};
+#endif
 
 // Two consecutive grains' vectors as they lie in an array of Vec3, in three registers:
 // (x0 y0 | z0 x1 | y1 z1). The integration takes grains two at a time so: it reads and writes

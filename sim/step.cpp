@@ -74,6 +74,12 @@ struct Pass {
   struct Block {
     std::vector<std::int32_t> touches;  // the touching pairs, in pair order (room for all the block's, plus one)
     std::int32_t count = 0;             // touching pairs
+    struct WallTouch {                  // a touching grain-wall pair, with its geometry
+      std::int32_t k;                   // the pair, an index into the wall lists
+      double overlap_m;
+      Vec3 normal;
+    };
+    std::vector<WallTouch> wall_touches;  // in list order
   };
   static constexpr std::int64_t kBlock = 64;  // grains
   // How many near pairs ahead a pass that streams from memory prefetches a partner (see streams below).
@@ -111,10 +117,16 @@ struct Pass {
     return dist2 < reach * reach;
   }
 
-  GrainOf<Vec3> grain(Index p) const { return {vh[p], wh[p], r[p], inv_m[p]}; }
-  GrainOf<Vec3x2> grain(Index p0, Index p1) const {
-    return {pack(vh[p0], vh[p1]), pack(wh[p0], wh[p1]), Lanes2::of(r[p0], r[p1]), Lanes2::of(inv_m[p0], inv_m[p1])};
+  // Grains p[0..N) in N lanes.
+  template <int N>
+  GrainOf<typename LanesOf<N>::V> grain(const Index* p) const {
+    using L = LanesOf<N>;
+    Vec3 v[N], w[N];
+    double radius[N], inv_mass[N];
+    for (int l = 0; l < N; ++l) v[l] = vh[p[l]], w[l] = wh[p[l]], radius[l] = r[p[l]], inv_mass[l] = inv_m[p[l]];
+    return {L::vectors(v), L::vectors(w), L::scalars(radius), L::scalars(inv_mass)};
   }
+  GrainOf<Vec3> grain(Index p) const { return grain<1>(&p); }
 
   // The touching pair of grains p and q seen from p, at separation d; spring is the pair's as
   // p sees it, updated. The spring is read only here, after the overlap test: most listed pairs
@@ -200,42 +212,45 @@ struct Pass {
     block.count = count;
   }
 
-  // The contact laws of the block's touching pairs, as their i sees them, two at a time (see
+  // The contact laws of the block's touching pairs, as their i sees them, several at a time (see
   // sim/lanes.hpp); the springs go back to the records (across ranges, to the cross writes).
-  // Their shares are added to the sums as each pair is done (add_share). kStream: the partners'
-  // sums are prefetched.
+  // Their shares are added to the sums as each pair is done (add_share).
   template <bool kStream>
   void evaluate_touches(std::int64_t end, Block& block, std::vector<CrossWrite>& cross) const {
     const std::int32_t count = block.count;
+    const std::int32_t* touches = block.touches.data();
     std::int32_t n = 0;
-    for (; n + 1 < count; n += 2) {
-      const std::int32_t k0 = block.touches[n], k1 = block.touches[n + 1];
-      const Index p0 = i_of[k0], q0 = j_of[k0], p1 = i_of[k1], q1 = j_of[k1];
+#ifdef __AVX__
+    for (; n + 3 < count; n += 4) evaluate_lanes<4, kStream>(touches + n, end, cross);
+#endif
+    for (; n + 1 < count; n += 2) evaluate_lanes<2, kStream>(touches + n, end, cross);
+    if (n < count) evaluate_lanes<1, kStream>(touches + n, end, cross);  // the odd one
+  }
+
+  // The touching pairs ks[0..N), one per lane. kStream: the partners' sums are prefetched.
+  template <int N, bool kStream>
+  [[gnu::always_inline]] void evaluate_lanes(const std::int32_t* ks, std::int64_t end, std::vector<CrossWrite>& cross) const {
+    using L = LanesOf<N>;
+    Index p[N], q[N];
+    Vec3 d[N], spring[N];
+    for (int l = 0; l < N; ++l) {
+      const std::int32_t k = ks[l];
+      p[l] = i_of[k], q[l] = j_of[k];
       if constexpr (kStream) {
-        for (const Index q : {q0, q1}) {
-          __builtin_prefetch(&force_sum[q], 1);
-          __builtin_prefetch(&torque_sum[q], 1);
-        }
+        __builtin_prefetch(&force_sum[q[l]], 1);
+        __builtin_prefetch(&torque_sum[q[l]], 1);
       }
-      // As the test found them: a few operations, not 40 bytes a pair kept.
-      const Vec3x2 d = pack(shifts.separation(x[p0], x[q0], image[k0]), shifts.separation(x[p1], x[q1], image[k1]));
-      Vec3x2 spring = pack(shear[k0], shear[k1]);
-      const ShareOf<Vec3x2> c = evaluate(grain(p0, p1), grain(q0, q1), d, squared_norm(d), spring);
-      add_share(p0, q0, end, {lane(c.force_n, 0), lane(c.torque_nm, 0), lane(c.lever_torque_nm, 0)});
-      add_share(p1, q1, end, {lane(c.force_n, 1), lane(c.torque_nm, 1), lane(c.lever_torque_nm, 1)});
-      keep_spring(k0, q0, end, lane(spring, 0), cross);
-      keep_spring(k1, q1, end, lane(spring, 1), cross);
+      d[l] = shifts.separation(x[p[l]], x[q[l]], image[k]);  // as the test found it: a few operations, not 40 bytes a pair kept
+      spring[l] = shear[k];
     }
-    if (n < count) {  // the odd one
-      const std::int32_t k = block.touches[n];
-      const Index p = i_of[k], q = j_of[k];
-      Vec3 d;
-      double dist2;
-      overlap(p, q, image[k], d, dist2);
-      Vec3 spring = shear[k];
-      add_share(p, q, end, evaluate(grain(p), grain(q), d, dist2, spring));
-      keep_spring(k, q, end, spring, cross);
-    }
+    const typename L::V d_lanes = L::vectors(d);
+    typename L::V spring_lanes = L::vectors(spring);
+    const ShareOf<typename L::V> c = evaluate(grain<N>(p), grain<N>(q), d_lanes, squared_norm(d_lanes), spring_lanes);
+    Vec3 force[N], torque[N], lever[N];
+    L::unpack(c.force_n, force), L::unpack(c.torque_nm, torque), L::unpack(c.lever_torque_nm, lever);
+    L::unpack(spring_lanes, spring);
+    for (int l = 0; l < N; ++l) add_share(p[l], q[l], end, {force[l], torque[l], lever[l]});
+    for (int l = 0; l < N; ++l) keep_spring(ks[l], q[l], end, spring[l], cross);
   }
 
   // Pair k (i's partner q) touches, with this spring as i left it.
@@ -260,32 +275,72 @@ struct Pass {
     }
   }
 
-  // The wall contacts of grains [b0, b1), added to their sums after their grain pairs.
-  void wall_contacts(std::int64_t b0, std::int64_t b1) const {
+  // The law of a touching grain-wall contact, seen from the grain: its force, with the spring
+  // updated; torque_nm receives the torque on the grain. V: Vec3, Vec3x2 or Vec3x4 (sim/lanes.hpp).
+  template <class V, class S = typename V::Scalar>
+  [[gnu::always_inline]] V wall_law(const V& nrm, S overlap, const V& vh_p, const V& wh_p, const V& wall_v, S r_p,
+                                    S inv_m_p, V& spring, V& torque_nm) const {
+    const S lever = r_p - S(0.5) * overlap;
+    const V v_rel = vh_p - wall_v - lever * wh_p.cross(nrm);
+    V ft;
+    const V fc = contact_force(gw, nrm, overlap, v_rel, S(1.0) / inv_m_p, dt, spring, ft);
+    torque_nm = -lever * nrm.cross(ft);
+    return fc;
+  }
+
+  // The wall contacts of grains [b0, b1), added to their sums after their grain pairs: the
+  // geometry of each pair first, which releases those found apart, then the laws of the touching
+  // ones, in lanes where the build has them. In list order, so each sum takes its terms as a
+  // pair-by-pair loop would.
+  void wall_contacts(std::int64_t b0, std::int64_t b1, Block& block) const {
     const std::int32_t k_end = wall_start[b1];
+    auto& touches = block.wall_touches;
+    touches.clear();
     for (std::int32_t k = wall_start[b0]; k < k_end; ++k) {
-      const Index p = wall_p[k];
-      const Vec3 xp = x[p];
-      const double rp = r[p];
       const WallNow& w = walls[wall_of[k]];
       Vec3 nrm;
       double overlap;
-      if (!w.active || !sphere_box_contact(xp, rp, w.lo, w.hi, nrm, overlap)) {
-        if (wall_touching[k]) {
-          wall_touching[k] = 0;
-          wall_shear[k].setZero();
-          wall_force[k].setZero();
-        }
-        continue;
+      if (w.active && sphere_box_contact(x[wall_p[k]], r[wall_p[k]], w.lo, w.hi, nrm, overlap)) {
+        wall_touching[k] = 1;
+        touches.push_back({k, overlap, nrm});
+      } else if (wall_touching[k]) {
+        wall_touching[k] = 0;
+        wall_shear[k].setZero();
+        wall_force[k].setZero();
       }
-      wall_touching[k] = 1;
-      const double lever = rp - 0.5 * overlap;
-      const Vec3 v_rel = vh[p] - w.v - lever * wh[p].cross(nrm);
-      Vec3 ft;
-      const Vec3 fc = contact_force(gw, nrm, overlap, v_rel, 1.0 / inv_m[p], dt, wall_shear[k], ft);
-      wall_force[k] = fc;
-      force_sum[p] += fc;
-      torque_sum[p] += -lever * nrm.cross(ft);
+    }
+    const Block::WallTouch* t = touches.data();
+    const std::size_t count = touches.size();
+    std::size_t n = 0;
+#ifdef __AVX__
+    for (; n + 3 < count; n += 4) wall_lanes<4>(t + n);
+#endif
+    for (; n + 1 < count; n += 2) wall_lanes<2>(t + n);
+    if (n < count) wall_lanes<1>(t + n);
+  }
+
+  // The touching grain-wall pairs t[0..N), one per lane, added to their grains' sums in order.
+  template <int N>
+  [[gnu::always_inline]] void wall_lanes(const Block::WallTouch* t) const {
+    using L = LanesOf<N>;
+    Index p[N];
+    Vec3 nrm[N], v[N], w[N], wall_v[N], spring[N], force[N], torque[N];
+    double overlap[N], radius[N], inv_mass[N];
+    for (int l = 0; l < N; ++l) {
+      p[l] = wall_p[t[l].k];
+      nrm[l] = t[l].normal, overlap[l] = t[l].overlap_m;
+      v[l] = vh[p[l]], w[l] = wh[p[l]], wall_v[l] = walls[wall_of[t[l].k]].v, spring[l] = wall_shear[t[l].k];
+      radius[l] = r[p[l]], inv_mass[l] = inv_m[p[l]];
+    }
+    typename L::V spring_lanes = L::vectors(spring), torque_lanes;
+    const typename L::V fc = wall_law(L::vectors(nrm), L::scalars(overlap), L::vectors(v), L::vectors(w), L::vectors(wall_v),
+                                      L::scalars(radius), L::scalars(inv_mass), spring_lanes, torque_lanes);
+    L::unpack(fc, force), L::unpack(torque_lanes, torque), L::unpack(spring_lanes, spring);
+    for (int l = 0; l < N; ++l) {
+      wall_shear[t[l].k] = spring[l];
+      wall_force[t[l].k] = force[l];
+      force_sum[p[l]] += force[l];
+      torque_sum[p[l]] += torque[l];
     }
   }
 
@@ -371,7 +426,7 @@ struct Pass {
       const std::int64_t b1 = std::min(end, b0 + kBlock);
       find_touches<kStream>(b0, b1, end, block, cross);
       evaluate_touches<kStream>(end, block, cross);
-      wall_contacts(b0, b1);
+      wall_contacts(b0, b1, block);
       const double block_speed2 =
           ordinary ? integrate_block<true, kStream>(b0, b1) : integrate_block<false, false>(b0, b1);
       speed2 = std::max(speed2, block_speed2);

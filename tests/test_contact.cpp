@@ -351,53 +351,57 @@ TEST_CASE("the lists are rebuilt at the step the grains' distance calls for, whi
   CHECK(wrong_steps == 0);
 }
 
-// The engine evaluates touching pairs two at a time, one in each lane of a register
-// (sim/lanes.hpp). Each lane must give the bits the law gives for its pair alone, whatever the
-// other lane does: sticking or sliding, pressed or pulling apart (the clamp), fixed or derived
-// damping. Random contacts, each checked bit for bit against the scalar law.
-TEST_CASE("two contacts in lanes give the bits of each alone", "[contact][determinism]") {
+// The engine evaluates touching pairs several at a time, one in each lane of a register
+// (sim/lanes.hpp): two, or four where the build targets AVX. Each lane must give the bits the law
+// gives for its pair alone, whatever the other lanes do: sticking or sliding, pressed or pulling
+// apart (the clamp), fixed or derived damping. Random contacts, each checked bit for bit against
+// the scalar law.
+template <int N>
+void check_contacts_in_lanes() {
+  using L = LanesOf<N>;
   Rng rng(11);
   auto uniform_vec = [&](double scale) -> Vec3 {  // a Vec3, not an expression of a temporary
     return scale * Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5);
-  };
-  struct Contact {
-    Vec3 n, v_rel, shear;
-    double overlap, m_eff;
-  };
-  auto random_contact = [&] {
-    Contact c;
-    c.n = uniform_vec(2.0).normalized();
-    c.v_rel = uniform_vec(rng.uniform() < 0.3 ? 5.0 : 0.05);  // now and then a fast one: the clamp
-    c.shear = uniform_vec(rng.uniform() < 0.5 ? 1e-4 : 1e-7);  // long springs slide, short ones stick
-    c.overlap = 1e-6 * rng.uniform();
-    c.m_eff = 1e-4 * (0.5 + rng.uniform());
-    return c;
   };
   int sliding = 0, sticking = 0, clamped = 0;
   for (const bool fixed_gamma : {false, true}) {
     ContactLaw law{1e8, 2.0 / 7.0 * 1e8, 0.7, fixed_gamma, 3e4, 2 * zeta_for_restitution(0.5)};
     for (int it = 0; it < 2000; ++it) {
-      const Contact a = random_contact(), b = random_contact();
-      Vec3 shear_a = a.shear, shear_b = b.shear, ft_a, ft_b;
-      const Vec3 f_a = contact_force(law, a.n, a.overlap, a.v_rel, a.m_eff, 1e-7, shear_a, ft_a);
-      const Vec3 f_b = contact_force(law, b.n, b.overlap, b.v_rel, b.m_eff, 1e-7, shear_b, ft_b);
-      Vec3x2 shear2 = pack(a.shear, b.shear), ft2;
-      const Vec3x2 f2 = contact_force(law, pack(a.n, b.n), Lanes2::of(a.overlap, b.overlap), pack(a.v_rel, b.v_rel),
-                                      Lanes2::of(a.m_eff, b.m_eff), 1e-7, shear2, ft2);
-      const double fn_a = (f_a - ft_a).norm();
-      if (fn_a == 0) ++clamped;
-      else (ft_a.norm() > (1 - 1e-9) * law.friction * fn_a ? sliding : sticking) += 1;
-      // Bit for bit: == on doubles, and no NaN could hide a difference (NaN != NaN fails).
-      REQUIRE(lane(f2, 0) == f_a);
-      REQUIRE(lane(f2, 1) == f_b);
-      REQUIRE(lane(ft2, 0) == ft_a);
-      REQUIRE(lane(ft2, 1) == ft_b);
-      REQUIRE(lane(shear2, 0) == shear_a);
-      REQUIRE(lane(shear2, 1) == shear_b);
+      Vec3 n[N], v_rel[N], shear[N], f[N], ft[N];
+      double overlap[N], m_eff[N];
+      for (int l = 0; l < N; ++l) {
+        n[l] = uniform_vec(2.0).normalized();
+        v_rel[l] = uniform_vec(rng.uniform() < 0.3 ? 5.0 : 0.05);  // now and then a fast one: the clamp
+        shear[l] = uniform_vec(rng.uniform() < 0.5 ? 1e-4 : 1e-7);  // long springs slide, short ones stick
+        overlap[l] = 1e-6 * rng.uniform();
+        m_eff[l] = 1e-4 * (0.5 + rng.uniform());
+      }
+      typename L::V shear_lanes = L::vectors(shear), ft_lanes;
+      const typename L::V f_lanes = contact_force(law, L::vectors(n), L::scalars(overlap), L::vectors(v_rel),
+                                                  L::scalars(m_eff), 1e-7, shear_lanes, ft_lanes);
+      Vec3 f_of_lane[N], ft_of_lane[N], shear_of_lane[N];
+      L::unpack(f_lanes, f_of_lane), L::unpack(ft_lanes, ft_of_lane), L::unpack(shear_lanes, shear_of_lane);
+      for (int l = 0; l < N; ++l) {
+        f[l] = contact_force(law, n[l], overlap[l], v_rel[l], m_eff[l], 1e-7, shear[l], ft[l]);
+        const double fn = (f[l] - ft[l]).norm();
+        if (fn == 0) ++clamped;
+        else (ft[l].norm() > (1 - 1e-9) * law.friction * fn ? sliding : sticking) += 1;
+        // Bit for bit: == on doubles, and no NaN could hide a difference (NaN != NaN fails).
+        REQUIRE(f_of_lane[l] == f[l]);
+        REQUIRE(ft_of_lane[l] == ft[l]);
+        REQUIRE(shear_of_lane[l] == shear[l]);
+      }
     }
   }
-  INFO("sliding " << sliding << ", sticking " << sticking << ", clamped " << clamped);
-  CHECK(sliding > 500);
-  CHECK(sticking > 500);
-  CHECK(clamped > 100);
+  INFO(N << " lanes: sliding " << sliding << ", sticking " << sticking << ", clamped " << clamped);
+  CHECK(sliding > 250 * N);
+  CHECK(sticking > 250 * N);
+  CHECK(clamped > 50 * N);
+}
+
+TEST_CASE("contacts in lanes give the bits of each alone", "[contact][determinism]") {
+  check_contacts_in_lanes<2>();
+#ifdef __AVX__
+  check_contacts_in_lanes<4>();
+#endif
 }
