@@ -81,7 +81,10 @@ struct Pass {
     };
     std::vector<WallTouch> wall_touches;  // in list order
   };
-  static constexpr std::int64_t kBlock = 64;  // grains
+  // Grains. Long enough that each sweep streams (and the laws' lanes fill), short enough that
+  // the block's grains stay in L2 between its sweeps: 512 ran fastest of 64 to 2,048, in and
+  // past the cache (BENCHMARKS.md, session 16).
+  static constexpr std::int64_t kBlock = 512;
   // How many near pairs ahead a pass that streams from memory prefetches a partner (see streams below).
   static constexpr std::int32_t kAhead = 8;
 
