@@ -63,11 +63,6 @@ struct Lanes4 {
   Lanes4(double s) : v(_mm256_set1_pd(s)) {}  // implicit, as a double literal is in scalar code
   explicit Lanes4(__m256d x) : v(x) {}
   static Lanes4 of(double l0, double l1, double l2, double l3) { return Lanes4(_mm256_set_pd(l3, l2, l1, l0)); }
-  double lane(int k) const {
-    alignas(32) double out[4];
-    _mm256_store_pd(out, v);
-    return out[k];
-  }
 
   Lanes4& operator+=(Lanes4 b) { return *this = Lanes4(_mm256_add_pd(v, b.v)); }
   Lanes4& operator-=(Lanes4 b) { return *this = Lanes4(_mm256_sub_pd(v, b.v)); }

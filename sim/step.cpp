@@ -55,13 +55,13 @@ struct Pass {
     Vec3 shear_m;
   };
   template <class V>
-  struct ShareOf {  // one grain's side of a touching pair (V = Vec3x2: of two pairs, one per lane)
+  struct ShareOf {  // one grain's side of a touching pair (V = Vec3x2 or Vec3x4: of a pair per lane)
     V force_n, torque_nm;  // on this grain
     V lever_torque_nm;     // (R_partner - overlap/2) n x F_t: the partner's torque is minus it
   };
   using Share = ShareOf<Vec3>;
   template <class V>
-  struct GrainOf {  // what a contact law reads of a grain (V = Vec3x2: of two grains, one per lane)
+  struct GrainOf {  // what a contact law reads of a grain (V = Vec3x2 or Vec3x4: of a grain per lane)
     V vh, wh;
     typename V::Scalar r, inv_m;
   };
