@@ -87,28 +87,23 @@ inline bool any(bool c) { return c; }
 
 }  // namespace flume
 
-// Eigen's vectors of Lanes2, so that a Vec3x2 expression reads, and rounds, as the Vec3 one does;
-// except for sums over the components (below).
+// Eigen's vectors of lanes (Lanes2, Lanes4), so that a Vec3x2 or Vec3x4 expression reads, and
+// rounds, as the Vec3 one does; except for sums over the components (below).
 namespace Eigen {
-template <>
-struct NumTraits<flume::Lanes2> : GenericNumTraits<double> {
-  using Real = flume::Lanes2;
-  using NonInteger = flume::Lanes2;
-  using Nested = flume::Lanes2;
-  using Literal = flume::Lanes2;
+template <class L>
+struct LanesNumTraits : GenericNumTraits<double> {
+  using Real = L;
+  using NonInteger = L;
+  using Nested = L;
+  using Literal = L;
   enum { IsComplex = 0, IsInteger = 0, IsSigned = 1, RequireInitialization = 0 };
   enum { ReadCost = 1, AddCost = 1, MulCost = 1 };
 };
+template <>
+struct NumTraits<flume::Lanes2> : LanesNumTraits<flume::Lanes2> {};
 #ifdef __AVX__
 template <>
-struct NumTraits<flume::Lanes4> : GenericNumTraits<double> {
-  using Real = flume::Lanes4;
-  using NonInteger = flume::Lanes4;
-  using Nested = flume::Lanes4;
-  using Literal = flume::Lanes4;
-  enum { IsComplex = 0, IsInteger = 0, IsSigned = 1, RequireInitialization = 0 };
-  enum { ReadCost = 1, AddCost = 1, MulCost = 1 };
-};
+struct NumTraits<flume::Lanes4> : LanesNumTraits<flume::Lanes4> {};
 #endif
 }  // namespace Eigen
 
@@ -126,8 +121,15 @@ inline Vec3 lane(const Vec3x2& v, int k) { return Vec3(v.x().lane(k), v.y().lane
 // other bits, so the laws call these (tests/test_contact.cpp checks that the orders agree).
 inline double dot(const Vec3& a, const Vec3& b) { return a.dot(b); }
 inline double squared_norm(const Vec3& a) { return a.squaredNorm(); }
-inline Lanes2 dot(const Vec3x2& a, const Vec3x2& b) { return (a.x() * b.x() + a.y() * b.y()) + a.z() * b.z(); }
-inline Lanes2 squared_norm(const Vec3x2& a) { return dot(a, a); }
+// L: Lanes2 or Lanes4 (a Vec3 of doubles takes the overloads above).
+template <class L>
+L dot(const Eigen::Matrix<L, 3, 1>& a, const Eigen::Matrix<L, 3, 1>& b) {
+  return (a.x() * b.x() + a.y() * b.y()) + a.z() * b.z();
+}
+template <class L>
+L squared_norm(const Eigen::Matrix<L, 3, 1>& a) {
+  return dot(a, a);
+}
 
 #ifdef __AVX__
 using Vec3x4 = Eigen::Matrix<Lanes4, 3, 1>;
@@ -136,8 +138,6 @@ inline Vec3x4 pack(const Vec3& l0, const Vec3& l1, const Vec3& l2, const Vec3& l
   return Vec3x4(Lanes4::of(l0.x(), l1.x(), l2.x(), l3.x()), Lanes4::of(l0.y(), l1.y(), l2.y(), l3.y()),
                 Lanes4::of(l0.z(), l1.z(), l2.z(), l3.z()));
 }
-inline Lanes4 dot(const Vec3x4& a, const Vec3x4& b) { return (a.x() * b.x() + a.y() * b.y()) + a.z() * b.z(); }
-inline Lanes4 squared_norm(const Vec3x4& a) { return dot(a, a); }
 #endif
 
 // N contacts at once, for code written once over the lane count: LanesOf<N>::S is their number
