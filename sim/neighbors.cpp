@@ -213,6 +213,11 @@ void index_contact_lists(State& s, const PairRecords& P) {
     C.touching[a] = !P.shear[k].isZero(0.0);
     C.shear_m[a] = P.shear[k];
   }
+  C.local_reach = 0, C.wrapped_from = std::int64_t(n);
+  for (std::size_t k = 0; k < pairs; ++k) {
+    if (ContactList::image_x(C.image[k]) == 0) C.local_reach = std::max<std::int64_t>(C.local_reach, C.j[k] - C.i[k]);
+    else C.wrapped_from = std::min<std::int64_t>(C.wrapped_from, C.j[k]);
+  }
   // Under each j, ascending i: visit the pairs in pair order.
   C.second_i.resize(pairs), C.second_pair.resize(pairs);
   fill.assign(C.second.begin(), C.second.end() - 1);

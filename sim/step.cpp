@@ -97,6 +97,7 @@ struct Pass {
   const std::int32_t *second, *second_pair, *near_first;
   const ContactList::Near* near;
   const Index *i_of, *j_of, *second_i;
+  std::int64_t local_reach, wrapped_from;  // see ContactList
   const std::uint8_t* image;
   std::uint8_t* touching;
   Vec3* shear;
@@ -159,7 +160,10 @@ struct Pass {
   // Adds to the sums of this range's grains their pairs with grains of earlier ranges, as j.
   void pairs_from_earlier_ranges(std::int64_t begin, std::int64_t end) const {
     if (begin == 0) return;  // the first range (the only one on one thread) has none: no scan
-    for (std::int64_t p = begin; p < end; ++p)
+    const std::int64_t local_end = std::min(end, begin + local_reach + 1);
+    for (std::int64_t p = begin; p < end; ++p) {
+      if (p == local_end) p = std::max(local_end, wrapped_from);
+      if (p >= end) break;
       for (std::int32_t e = second[p]; e < second[p + 1] && second_i[e] < begin; ++e) {
         const std::int32_t k = second_pair[e];
         const Index i = second_i[e];
@@ -171,6 +175,7 @@ struct Pass {
         force_sum[p] += c.force_n;
         torque_sum[p] += c.torque_nm;
       }
+    }
   }
 
   // The overlap tests of the near pairs of grains [b0, b1) as i (the others are apart). The
@@ -493,7 +498,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
                     !release && first_kick_s == 0.5 * model.dt_s,
                     model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
                     C.second.data(), C.second_pair.data(), C.near_first.data(), C.near.data(), C.i.data(),
-                    C.j.data(), C.second_i.data(), C.image.data(), C.touching.data(), C.shear_m.data(),
+                    C.j.data(), C.second_i.data(), C.local_reach, C.wrapped_from, C.image.data(), C.touching.data(), C.shear_m.data(),
                     W.start.data(), W.p.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(), s.r_m.data(),
                     s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),

@@ -171,7 +171,7 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
     REQUIRE(running == threads);
     State s = heap.state();
     initialize(m, s);
-    std::int64_t within = 0, across = 0, periodic = 0, mismatches = 0, with_spring = 0;
+    std::int64_t within = 0, across = 0, periodic = 0, mismatches = 0, with_spring = 0, unscanned = 0;
     for (int k = 1; k <= 6000; ++k) {
       if (lopsided) s.split.start_fraction = {0.0, k % 3 ? 0.08 : 0.9, 1.0};
       const std::size_t half = std::size_t(s.split.begin(std::int64_t(s.size()), 1, threads));  // where the ranges meet
@@ -183,6 +183,9 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
         for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
           listed[k] += 1;
           if (!C.touching[k] && !C.shear_m[k].isZero(0.0)) ++mismatches;
+          // Where a j's pairs reach back to, which bounds the pass's scan for pairs with earlier ranges.
+          if (ContactList::image_x(C.image[k]) == 0 ? C.j[k] - std::int64_t(p) > C.local_reach : C.j[k] < C.wrapped_from)
+            ++mismatches;
           if (!C.touching[k]) continue;
           ((p < half) == (std::size_t(C.j[k]) < half) ? within : across) += 1;
           periodic += C.image[k] != ContactList::image_flags(0, 0);
@@ -197,16 +200,20 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
         }
       }
       for (int l : listed) mismatches += l != 3;
+      // Grains of a range from 8 % on that the scan passes over (the lopsided split puts a range there).
+      unscanned += std::max<std::int64_t>(0, C.wrapped_from - (std::int64_t(0.08 * s.size()) + C.local_reach + 1));
     }
     omp_set_num_threads(before);
     INFO(threads << " threads: touching pairs seen within a range " << within << ", across " << across
-                 << ", through the periodic boundary " << periodic << ", with a spring " << with_spring);
+                 << ", through the periodic boundary " << periodic << ", with a spring " << with_spring
+                 << ", grains the scan for pairs with earlier ranges passes over " << unscanned);
     if (check_lists) {
       CHECK(mismatches == 0);
       CHECK(within > 100);
       CHECK(across > 10);
       CHECK(periodic > 10);
       CHECK(with_spring > 100);
+      CHECK(unscanned > 0);
     }
     return state_hash(s);
   };
