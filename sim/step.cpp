@@ -545,20 +545,33 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
 void wall_loads(const Model& model, State& s) {
   WallLoads& out = s.loads;
   out.force_n.assign(model.walls.size(), Vec3::Zero());
-  out.barrier_normal_n = out.barrier_dynamic_n = 0;
   const WallPairList& L = s.wall_pairs;
   const int barrier = model.barrier_wall();
   // The paper counts a grain as static below 0.1 m/s and leaves its load out of F.
   constexpr double static_speed2 = 0.1 * 0.1;
+  // The sums are carried in locals, a wall's for as long as consecutive pairs touch that wall: a
+  // sum kept in memory waits at each term for the store of the one before (this halved the loads'
+  // time, BENCHMARKS.md session 17). The terms keep their order, so the bits are those of a sum
+  // term by term.
+  int wall = -1;
+  Vec3 wall_sum_n = Vec3::Zero();
+  double normal_n = 0, dynamic_n = 0;
   for (std::size_t k = 0; k < L.size(); ++k) {
     if (!L.touching[k]) continue;
-    out.force_n[L.wall[k]] -= L.force[k];
+    if (L.wall[k] != wall) {
+      if (wall >= 0) out.force_n[wall] = wall_sum_n;
+      wall = L.wall[k];
+      wall_sum_n = out.force_n[wall];
+    }
+    wall_sum_n -= L.force[k];
     if (L.wall[k] == barrier) {
       const double fx = -L.force[k].x();
-      out.barrier_normal_n += fx;
-      if (s.velocity_m_s(L.p[k]).squaredNorm() >= static_speed2) out.barrier_dynamic_n += fx;
+      normal_n += fx;
+      if (s.velocity_m_s(L.p[k]).squaredNorm() >= static_speed2) dynamic_n += fx;
     }
   }
+  if (wall >= 0) out.force_n[wall] = wall_sum_n;
+  out.barrier_normal_n = normal_n, out.barrier_dynamic_n = dynamic_n;
 }
 
 template <class F>
