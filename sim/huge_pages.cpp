@@ -1,12 +1,13 @@
 // Large allocations on transparent huge pages. The program's global operator new is this one: it
 // takes memory from malloc, as the library's does, and asks the kernel (madvise MADV_HUGEPAGE)
 // to back any allocation of 2 MiB or more with 2 MiB pages, before anything touches it. Why: a
-// bed of 300,000 grains keeps some 130 MB of arrays that each pass walks through, and on 4 KiB
-// pages each of their 33,000 pages costs a walk of the page tables at every pass (the second
-// level TLB of a core holds a few thousand). On huge pages that bed ran 8 % faster (BENCHMARKS.md,
+// bed of 300,000 grains keeps some 130 MB of arrays that each pass walks through, some 33,000
+// pages of 4 KiB, many more than a core's TLB holds (a few thousand), so the pass likely waits on
+// walks of the page tables. On huge pages that bed ran 13 % faster, 100,000 grains 7 % (BENCHMARKS.md,
 // session 17). The advice changes where memory lies, never what is computed. Where the kernel's
 // transparent huge pages are off (/sys/kernel/mm/transparent_hugepage/enabled: never), or the
-// advice fails, the memory stays on small pages.
+// advice fails, the memory stays on small pages; where huge pages are scarce the kernel may first
+// compact memory (its defrag setting).
 // Each such allocation is a mapping of its own (M_MMAP_THRESHOLD fixed at 2 MiB): by default
 // malloc raises that threshold after freeing a large block, and would then serve the next ones
 // from memory already touched, on small pages.

@@ -157,7 +157,9 @@ struct Pass {
   // rather than for itself, q doing the same from its side.
   static bool for_both(Index q, std::int64_t end) { return q < end; }
 
-  // Adds to the sums of this range's grains their pairs with grains of earlier ranges, as j.
+  // Adds to the sums of this range's grains their pairs with grains of earlier ranges, as j. Only
+  // two stretches of the range can hold such grains (see ContactList): those within local_reach
+  // of begin, and those from wrapped_from on, whose pairs cross the periodic x boundary.
   void pairs_from_earlier_ranges(std::int64_t begin, std::int64_t end) const {
     if (begin == 0) return;  // the first range (the only one on one thread) has none: no scan
     const std::int64_t local_end = std::min(end, begin + local_reach + 1);
