@@ -163,21 +163,20 @@ struct Pass {
   void pairs_from_earlier_ranges(std::int64_t begin, std::int64_t end) const {
     if (begin == 0) return;  // the first range (the only one on one thread) has none: no scan
     const std::int64_t local_end = std::min(end, begin + local_reach + 1);
-    for (std::int64_t p = begin; p < end; ++p) {
-      if (p == local_end) p = std::max(local_end, wrapped_from);
-      if (p >= end) break;
-      for (std::int32_t e = second[p]; e < second[p + 1] && second_i[e] < begin; ++e) {
-        const std::int32_t k = second_pair[e];
-        const Index i = second_i[e];
-        Vec3 d;
-        double dist2;
-        if (!overlap(p, i, image[k] | ContactList::kSecond, d, dist2)) continue;
-        Vec3 spring = -shear[k];  // as j sees it; i writes the record
-        const Share c = evaluate(grain(p), grain(i), d, dist2, spring);
-        force_sum[p] += c.force_n;
-        torque_sum[p] += c.torque_nm;
-      }
-    }
+    const std::int64_t stretches[2][2] = {{begin, local_end}, {std::max(local_end, wrapped_from), end}};
+    for (const auto& [from, to] : stretches)
+      for (std::int64_t p = from; p < to; ++p)
+        for (std::int32_t e = second[p]; e < second[p + 1] && second_i[e] < begin; ++e) {
+          const std::int32_t k = second_pair[e];
+          const Index i = second_i[e];
+          Vec3 d;
+          double dist2;
+          if (!overlap(p, i, image[k] | ContactList::kSecond, d, dist2)) continue;
+          Vec3 spring = -shear[k];  // as j sees it; i writes the record
+          const Share c = evaluate(grain(p), grain(i), d, dist2, spring);
+          force_sum[p] += c.force_n;
+          torque_sum[p] += c.torque_nm;
+        }
   }
 
   // The overlap tests of the near pairs of grains [b0, b1) as i (the others are apart). The
