@@ -85,8 +85,11 @@ struct Pass {
   // the block's grains stay in L2 between its sweeps: 512 ran fastest of 64 to 2,048, in and
   // past the cache (BENCHMARKS.md, session 16).
   static constexpr std::int64_t kBlock = 512;
-  // How many near pairs ahead a pass that streams from memory prefetches a partner (see streams below).
-  static constexpr std::int32_t kAhead = 8;
+  // A pass that streams from memory (see streams below) prefetches the grains that later blocks'
+  // pairs will first reach as partners (prefetch_partner), counting local_reach as at most this
+  // [grains]: farther ahead, the lines leave L2 before they are read. 2,048 (about 0.9 MB of
+  // state) ran faster than 8,192 at 300,000 grains, and as fast at 100,000 (BENCHMARKS.md, session 19).
+  static constexpr std::int64_t kMostAhead = 2048;
 
   double dt, first_kick_s, release_m_s;
   bool release;
@@ -111,6 +114,8 @@ struct Pass {
   const double *r, *inv_m, *inv_i;
   Vec3 *force_sum, *torque_sum;
   Vec3 *vh_out, *wh_out, *x_out;
+  std::int64_t grains;
+  std::int64_t prefetch_ahead;  // see prefetch_partner [grains]
 
   // The centre of grain p minus grain q's (flags carry kSecond when p is the pair's j), and
   // whether they overlap.
@@ -181,22 +186,15 @@ struct Pass {
 
   // The overlap tests of the near pairs of grains [b0, b1) as i (the others are apart). The
   // touching ones go to the block's list; a pair found apart that was touching is released. end
-  // is the end of this thread's range.
-  // kStream: the grains stream from memory (see streams below); the partner of the pair kAhead on
-  // is prefetched, which the tests would otherwise wait for.
-  template <bool kStream>
-  void find_touches(std::int64_t b0, std::int64_t b1, std::int64_t end, Block& block,
+  // is the end of this thread's range. Always inlined, into each sweep, as it was while each had
+  // its own instance of it: called out of line, the pass ran 5 % slower at 10,000 grains.
+  [[gnu::always_inline]] void find_touches(std::int64_t b0, std::int64_t b1, std::int64_t end, Block& block,
                     std::vector<CrossWrite>& cross) const {
     const std::int32_t a0 = near_first[b0], a1 = near_first[b1];
     if (block.touches.size() < std::size_t(a1 - a0) + 1) block.touches.resize(std::size_t(a1 - a0) + 1);
     std::int32_t* out = block.touches.data();
     std::int32_t count = 0;
     for (std::int32_t a = a0; a < a1; ++a) {  // one loop over the pairs: no exit to mispredict per grain
-      if constexpr (kStream) {
-        const Index ahead = near[std::min(a + kAhead, a1 - 1)].j;
-        __builtin_prefetch(&x[ahead]);
-        __builtin_prefetch(&r[ahead]);
-      }
       const ContactList::Near& pair = near[a];
       const std::int32_t k = pair.pair;
       const Index p = pair.i, q = pair.j;
@@ -224,20 +222,19 @@ struct Pass {
   // The contact laws of the block's touching pairs, as their i sees them, several at a time (see
   // sim/lanes.hpp); the springs go back to the records (across ranges, to the cross writes).
   // Their shares are added to the sums as each pair is done (add_share).
-  template <bool kStream>
   void evaluate_touches(std::int64_t end, Block& block, std::vector<CrossWrite>& cross) const {
     const std::int32_t count = block.count;
     const std::int32_t* touches = block.touches.data();
     std::int32_t n = 0;
 #ifdef __AVX__
-    for (; n + 3 < count; n += 4) evaluate_lanes<4, kStream>(touches + n, end, cross);
+    for (; n + 3 < count; n += 4) evaluate_lanes<4>(touches + n, end, cross);
 #endif
-    for (; n + 1 < count; n += 2) evaluate_lanes<2, kStream>(touches + n, end, cross);
-    if (n < count) evaluate_lanes<1, kStream>(touches + n, end, cross);  // the odd one
+    for (; n + 1 < count; n += 2) evaluate_lanes<2>(touches + n, end, cross);
+    if (n < count) evaluate_lanes<1>(touches + n, end, cross);  // the odd one
   }
 
-  // The touching pairs ks[0..N), one per lane. kStream: the partners' sums are prefetched.
-  template <int N, bool kStream>
+  // The touching pairs ks[0..N), one per lane.
+  template <int N>
   [[gnu::always_inline]] void evaluate_lanes(const std::int32_t* ks, std::int64_t end, std::vector<CrossWrite>& cross) const {
     using L = LanesOf<N>;
     Index p[N], q[N];
@@ -245,10 +242,6 @@ struct Pass {
     for (int l = 0; l < N; ++l) {
       const std::int32_t k = ks[l];
       p[l] = i_of[k], q[l] = j_of[k];
-      if constexpr (kStream) {
-        __builtin_prefetch(&force_sum[q[l]], 1);
-        __builtin_prefetch(&torque_sum[q[l]], 1);
-      }
       d[l] = shifts.separation(x[p[l]], x[q[l]], image[k]);  // as the test found it: a few operations, not 40 bytes a pair kept
       spring[l] = shear[k];
     }
@@ -380,13 +373,34 @@ struct Pass {
     x_next = x_p + dt * v_next;
   }
 
-  // Integrates grains [b0, b1) and resets their sums for the next pass; returns the square of the
-  // fastest drift. An ordinary step takes the grains two at a time from an even one, in whole
-  // registers (sim/lanes.hpp). kStream: it then writes the next kinematics around the cache (the
-  // arrays are 16-byte aligned, see streams), which saves reading each line from memory before
-  // writing it over.
+  // A pass that streams from memory asks for grain g's lines before the pairs of a later block
+  // first reach g as a partner. A pair's j is at most local_reach past its i, so while block
+  // [b0, b0 + kBlock) is integrated, the next block's pairs can newly reach the grains from
+  // b0 + kBlock + local_reach on: g is prefetch_ahead past the grain integrated. A block reaches its
+  // partners out of order, which the hardware's prefetchers do not follow, so its tests and laws
+  // would otherwise wait for memory (BENCHMARKS.md, session 19). The sums only within this thread's
+  // range (end): only its own thread writes them, and asking for another core's lines in ownership
+  // would take them from it while it adds to them. Past the grains, or the range for the sums, it
+  // asks for the last one again. Always inlined: g++ 12 finds that a function of prefetches alone
+  // has no effect, and drops its calls.
+  [[gnu::always_inline]] void prefetch_partner(std::int64_t g, std::int64_t end) const {
+    const std::int64_t any = std::min(g, grains - 1), own = std::min(g, end - 1);
+    __builtin_prefetch(&x[any]);
+    __builtin_prefetch(&r[any]);
+    __builtin_prefetch(&vh[any]);
+    __builtin_prefetch(&wh[any]);
+    __builtin_prefetch(&inv_m[any]);
+    __builtin_prefetch(&force_sum[own], 1);
+    __builtin_prefetch(&torque_sum[own], 1);
+  }
+
+  // Integrates grains [b0, b1) of the range that ends at end, and resets their sums for the next
+  // pass; returns the square of the fastest drift. An ordinary step takes the grains two at a time
+  // from an even one, in whole registers (sim/lanes.hpp). kStream: it then writes the next
+  // kinematics around the cache (the arrays are 16-byte aligned, see streams), which saves reading
+  // each line from memory before writing it over, and prefetches the partners of later blocks.
   template <bool kOrdinary, bool kStream>
-  double integrate_block(std::int64_t b0, std::int64_t b1) const {
+  double integrate_block(std::int64_t b0, std::int64_t b1, std::int64_t end) const {
     double speed2 = 0;
     auto one = [&](std::int64_t p) {
       if constexpr (kOrdinary) {
@@ -407,6 +421,7 @@ struct Pass {
       const Row2 gravity2 = Row2::twice(gravity), zero = Row2::twice(Vec3::Zero());
       Lanes2 fastest(0.0);
       for (; p + 1 < b1; p += 2) {
+        if constexpr (kStream) prefetch_partner(p + prefetch_ahead, end);
         const Lanes2 inv_m_p(_mm_loadu_pd(inv_m + p)), inv_i_p(_mm_loadu_pd(inv_i + p));
         const Row2 kick_v = Row2::spread(h * inv_m_p), kick_w = Row2::spread(h * inv_i_p);
         Row2 v, w, xn;
@@ -433,11 +448,11 @@ struct Pass {
     double speed2 = 0;
     for (std::int64_t b0 = begin; b0 < end; b0 += kBlock) {
       const std::int64_t b1 = std::min(end, b0 + kBlock);
-      find_touches<kStream>(b0, b1, end, block, cross);
-      evaluate_touches<kStream>(end, block, cross);
+      find_touches(b0, b1, end, block, cross);
+      evaluate_touches(end, block, cross);
       wall_contacts(b0, b1, block);
       const double block_speed2 =
-          ordinary ? integrate_block<true, kStream>(b0, b1) : integrate_block<false, false>(b0, b1);
+          ordinary ? integrate_block<true, kStream>(b0, b1, end) : integrate_block<false, false>(b0, b1, end);
       speed2 = std::max(speed2, block_speed2);
     }
     if constexpr (kStream) _mm_sfence();  // the streamed stores reach memory before the threads meet
@@ -504,7 +519,8 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(), s.r_m.data(),
                     s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
                     s.force_sum_n.data(), s.torque_sum_nm.data(),
-                    s.v_half_prev_m_s.data(), s.w_half_prev_rad_s.data(), s.x_next_m.data()};
+                    s.v_half_prev_m_s.data(), s.w_half_prev_rad_s.data(), s.x_next_m.data(),
+                    std::int64_t(s.size()), Pass::kBlock + std::min(C.local_reach, Pass::kMostAhead)};
   const std::int64_t n = std::int64_t(s.size());
   const bool stream = streams(model, s);
   double speed2 = 0;  // of the fastest drift
