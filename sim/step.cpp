@@ -114,7 +114,7 @@ struct Pass {
   const double *r, *inv_m, *inv_i;
   Vec3 *force_sum, *torque_sum;
   Vec3 *vh_out, *wh_out, *x_out;
-  std::int64_t grains;
+  std::int64_t grains;          // in the state
   std::int64_t prefetch_ahead;  // see prefetch_partner [grains]
 
   // The centre of grain p minus grain q's (flags carry kSecond when p is the pair's j), and
@@ -486,7 +486,7 @@ std::size_t last_level_cache_bytes() {
 // Whether the pass streams the grains from memory: the state outgrows the largest cache, so each
 // pass reads it from memory and writes it back. The pass then prefetches the partners it is about
 // to read, and writes the next kinematics around the cache; in the cache both cost more than they
-// save (BENCHMARKS.md, session 13). The bits are the same either way.
+// save (BENCHMARKS.md, sessions 13 and 19). The bits are the same either way.
 bool streams(const Model& model, const State& s) {
   auto aligned = [](const std::vector<Vec3>& v) { return reinterpret_cast<std::uintptr_t>(v.data()) % 16 == 0; };
   if (!aligned(s.v_half_prev_m_s) || !aligned(s.w_half_prev_rad_s) || !aligned(s.x_next_m)) return false;
