@@ -198,9 +198,8 @@ void index_contact_lists(State& s, const PairRecords& P) {
   const std::size_t n = s.size();
   ContactList& C = s.contacts;
   C.first.assign(n + 1, 0);
-  C.second.assign(n + 1, 0);
-  for (std::size_t k = 0; k < P.size(); ++k) ++C.first[P.i[k] + 1], ++C.second[P.j[k] + 1];
-  for (std::size_t p = 0; p < n; ++p) C.first[p + 1] += C.first[p], C.second[p + 1] += C.second[p];
+  for (std::size_t k = 0; k < P.size(); ++k) ++C.first[P.i[k] + 1];
+  for (std::size_t p = 0; p < n; ++p) C.first[p + 1] += C.first[p];
   // Pair order groups the pairs by i, keeping the given order within a grain (a search and a
   // checkpoint give them grouped already, so the order is theirs).
   const std::size_t pairs = P.size();
@@ -213,19 +212,11 @@ void index_contact_lists(State& s, const PairRecords& P) {
     C.touching[a] = !P.shear[k].isZero(0.0);
     C.shear_m[a] = P.shear[k];
   }
-  C.local_reach = 0, C.wrapped_from = std::int64_t(n);
+  C.local_reach = 0, C.wrapped_until = 0;
   for (std::size_t k = 0; k < pairs; ++k) {
     if (ContactList::image_x(C.image[k]) == 0) C.local_reach = std::max<std::int64_t>(C.local_reach, C.j[k] - C.i[k]);
-    else C.wrapped_from = std::min<std::int64_t>(C.wrapped_from, C.j[k]);
+    else C.wrapped_until = std::max<std::int64_t>(C.wrapped_until, C.i[k] + 1);
   }
-  // Under each j, ascending i: visit the pairs in pair order.
-  C.second_i.resize(pairs), C.second_pair.resize(pairs);
-  fill.assign(C.second.begin(), C.second.end() - 1);
-  for (std::size_t p = 0; p < n; ++p)
-    for (std::int32_t a = C.first[p]; a < C.first[p + 1]; ++a) {
-      const std::int32_t b = fill[C.j[a]]++;
-      C.second_i[b] = Index(p), C.second_pair[b] = a;
-    }
   WallPairList& W = s.wall_pairs;
   W.force.assign(W.size(), Vec3::Zero());
   W.touching.resize(W.size());

@@ -36,14 +36,10 @@ struct ContactList {
   std::vector<std::uint8_t> image;     // the image flags of j seen from i (no kSecond)
   std::vector<std::uint8_t> touching;  // in contact at the last evaluation
   std::vector<Vec3> shear_m;           // tangential spring of i relative to j; zero while apart
-  // By grain as j (CSR), ascending i:
-  std::vector<std::int32_t> second;  // (n + 1): grain p's pairs as j are [second[p], second[p + 1])
-  std::vector<Index> second_i;
-  std::vector<std::int32_t> second_pair;  // the pair, an index into the per-pair arrays
-  // Where a grain's pairs as j can reach back to (the pass scans only there for pairs with earlier
-  // ranges): j - i <= local_reach [grains] for every pair that does not cross the periodic x
-  // boundary, and no pair that does has j < wrapped_from (n when none does).
-  std::int64_t local_reach = 0, wrapped_from = 0;
+  // How far apart a pair's grains can be in the order (the pass looks only there for pairs across
+  // two threads' ranges): j - i <= local_reach [grains] for every pair that does not cross the
+  // periodic x boundary, and no pair that does has i >= wrapped_until (0 when none does).
+  std::int64_t local_reach = 0, wrapped_until = 0;
   // The near pairs, which the pass tests as i (sim/neighbors.hpp), by grain (CSR), in pair order:
   std::vector<std::int32_t> near_first;  // (n + 1): grain p's are [near_first[p], near_first[p + 1])
   struct Near {  // a near pair: the pair, with its grains and image flags copied so that the tests

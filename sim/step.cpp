@@ -37,9 +37,8 @@ Vec3 weight_n(const Vec3& gravity_m_s2, double inv_mass_kg) { return gravity_m_s
 // the thread's list of cross writes until every thread is past its range. Both ways give the same
 // bits (mirrored arithmetic, see ContactList), and each sum takes its terms in the same order, the
 // pairs as j by ascending i and then the pairs as i, so the result depends neither on the thread
-// count nor on where the ranges meet. Grain i tests only its near pairs (sim/neighbors.hpp), j
-// every pair it shares with an earlier range: a pair i leaves out is apart, and j, computing the
-// exact mirror of i's separation, finds it apart too.
+// count nor on where the ranges meet. Both test only the near pairs (sim/neighbors.hpp): a pair
+// left out is apart, as its test, from either side (the exact mirror), would have found.
 //
 // Everything is held as plain pointers and values, copied into each thread, so that the loops
 // keep them in registers: the touching writes are byte stores, which may alias anything the
@@ -97,10 +96,10 @@ struct Pass {
   Vec3 gravity;
   ContactLaw gg, gw;
   ImageShifts shifts;
-  const std::int32_t *second, *second_pair, *near_first;
+  const std::int32_t* near_first;
   const ContactList::Near* near;
-  const Index *i_of, *j_of, *second_i;
-  std::int64_t local_reach, wrapped_from;  // see ContactList
+  const Index *i_of, *j_of;
+  std::int64_t local_reach, wrapped_until;  // see ContactList
   const std::uint8_t* image;
   std::uint8_t* touching;
   Vec3* shear;
@@ -135,7 +134,6 @@ struct Pass {
     for (int l = 0; l < N; ++l) v[l] = vh[p[l]], w[l] = wh[p[l]], radius[l] = r[p[l]], inv_mass[l] = inv_m[p[l]];
     return {L::vectors(v), L::vectors(w), L::scalars(radius), L::scalars(inv_mass)};
   }
-  GrainOf<Vec3> grain(Index p) const { return grain<1>(&p); }
 
   // The touching pair of grains p and q seen from p, at separation d; spring is the pair's as
   // p sees it, updated. The spring is read only here, after the overlap test: most listed pairs
@@ -162,26 +160,41 @@ struct Pass {
   // rather than for itself, q doing the same from its side.
   static bool for_both(Index q, std::int64_t end) { return q < end; }
 
-  // Adds to the sums of this range's grains their pairs with grains of earlier ranges, as j. Only
-  // two stretches of the range can hold such grains (see ContactList): those within local_reach
-  // of begin, and those from wrapped_from on, whose pairs cross the periodic x boundary.
-  void pairs_from_earlier_ranges(std::int64_t begin, std::int64_t end) const {
+  // Adds to the sums of this range's grains [begin, end) their pairs with grains of earlier ranges,
+  // as j. Such a pair's i lies within local_reach before begin, or before wrapped_until if the pair
+  // crosses the periodic x boundary (see ContactList), so only the near pairs of those grains are
+  // looked at: in one flat loop, as find_touches does, in ascending i, which is the order in which
+  // each j's sum takes them. Then the touching ones' laws, in lanes, for j. Out of line: inlined,
+  // its own instances of the laws made the sweep 6 % slower, on one thread too, which never scans
+  // (BENCHMARKS.md, session 20).
+  [[gnu::noinline]] void pairs_from_earlier_ranges(std::int64_t begin, std::int64_t end, Block& block) const {
     if (begin == 0) return;  // the first range (the only one on one thread) has none: no scan
-    const std::int64_t local_end = std::min(end, begin + local_reach + 1);
-    const std::int64_t stretches[2][2] = {{begin, local_end}, {std::max(local_end, wrapped_from), end}};
-    for (const auto& [from, to] : stretches)
-      for (std::int64_t p = from; p < to; ++p)
-        for (std::int32_t e = second[p]; e < second[p + 1] && second_i[e] < begin; ++e) {
-          const std::int32_t k = second_pair[e];
-          const Index i = second_i[e];
-          Vec3 d;
-          double dist2;
-          if (!overlap(p, i, image[k] | ContactList::kSecond, d, dist2)) continue;
-          Vec3 spring = -shear[k];  // as j sees it; i writes the record
-          const Share c = evaluate(grain(p), grain(i), d, dist2, spring);
-          force_sum[p] += c.force_n;
-          torque_sum[p] += c.torque_nm;
-        }
+    const std::int64_t local_from = std::max<std::int64_t>(0, begin - local_reach);
+    const std::int64_t wrapped_to = std::min(begin, wrapped_until);
+    const bool one = wrapped_to >= local_from;  // the two stretches of i meet
+    const std::int64_t stretches[2][2] = {{0, one ? begin : wrapped_to}, {one ? begin : local_from, begin}};
+    std::int32_t count = 0;
+    for (const auto& [from, to] : stretches) {
+      const std::int32_t a0 = near_first[from], a1 = near_first[to];
+      if (block.touches.size() < std::size_t(count + a1 - a0) + 1) block.touches.resize(std::size_t(count + a1 - a0) + 1);
+      std::int32_t* out = block.touches.data();
+      for (std::int32_t a = a0; a < a1; ++a) {
+        const ContactList::Near& pair = near[a];
+        const Index q = pair.j;
+        if (q < begin || q >= end) continue;  // within an earlier range, or in a later one
+        Vec3 d;
+        double dist2;
+        out[count] = pair.pair;
+        count += overlap(q, pair.i, pair.image | ContactList::kSecond, d, dist2);
+      }
+    }
+    const std::int32_t* touches = block.touches.data();
+    std::int32_t n = 0;
+#ifdef __AVX__
+    for (; n + 3 < count; n += 4) evaluate_lanes_as_j<4>(touches + n);
+#endif
+    for (; n + 1 < count; n += 2) evaluate_lanes_as_j<2>(touches + n);
+    if (n < count) evaluate_lanes_as_j<1>(touches + n);
   }
 
   // The overlap tests of the near pairs of grains [b0, b1) as i (the others are apart). The
@@ -189,7 +202,7 @@ struct Pass {
   // is the end of this thread's range. Always inlined, into each sweep, as it was while each had
   // its own instance of it: called out of line, the pass ran 5 % slower at 10,000 grains.
   [[gnu::always_inline]] void find_touches(std::int64_t b0, std::int64_t b1, std::int64_t end, Block& block,
-                    std::vector<CrossWrite>& cross) const {
+                                           std::vector<CrossWrite>& cross) const {
     const std::int32_t a0 = near_first[b0], a1 = near_first[b1];
     if (block.touches.size() < std::size_t(a1 - a0) + 1) block.touches.resize(std::size_t(a1 - a0) + 1);
     std::int32_t* out = block.touches.data();
@@ -233,26 +246,49 @@ struct Pass {
     if (n < count) evaluate_lanes<1>(touches + n, end, cross);  // the odd one
   }
 
-  // The touching pairs ks[0..N), one per lane.
-  template <int N>
-  [[gnu::always_inline]] void evaluate_lanes(const std::int32_t* ks, std::int64_t end, std::vector<CrossWrite>& cross) const {
+  // The touching pairs ks[0..N), one per lane, seen from their i (kAsJ false) or their j: each
+  // lane's grain p, its partner q, and the pair's share for p; spring, as p sees it, updated.
+  template <int N, bool kAsJ>
+  [[gnu::always_inline]] ShareOf<typename LanesOf<N>::V> lanes_law(const std::int32_t* ks, Index (&p)[N], Index (&q)[N],
+                                                                   Vec3 (&spring)[N]) const {
     using L = LanesOf<N>;
-    Index p[N], q[N];
-    Vec3 d[N], spring[N];
+    Vec3 d[N];
     for (int l = 0; l < N; ++l) {
       const std::int32_t k = ks[l];
-      p[l] = i_of[k], q[l] = j_of[k];
-      d[l] = shifts.separation(x[p[l]], x[q[l]], image[k]);  // as the test found it: a few operations, not 40 bytes a pair kept
-      spring[l] = shear[k];
+      p[l] = kAsJ ? j_of[k] : i_of[k], q[l] = kAsJ ? i_of[k] : j_of[k];
+      // as the test found it: a few operations, not 40 bytes a pair kept
+      d[l] = shifts.separation(x[p[l]], x[q[l]], kAsJ ? image[k] | ContactList::kSecond : image[k]);
+      spring[l] = kAsJ ? Vec3(-shear[k]) : shear[k];  // i holds the record
     }
     const typename L::V d_lanes = L::vectors(d);
     typename L::V spring_lanes = L::vectors(spring);
     const ShareOf<typename L::V> c = evaluate(grain<N>(p), grain<N>(q), d_lanes, squared_norm(d_lanes), spring_lanes);
-    Vec3 force[N], torque[N], lever[N];
-    L::unpack(c.force_n, force), L::unpack(c.torque_nm, torque), L::unpack(c.lever_torque_nm, lever);
     L::unpack(spring_lanes, spring);
+    return c;
+  }
+
+  // The touching pairs ks[0..N) as their i sees them: both shares where j is in this range (end).
+  template <int N>
+  [[gnu::always_inline]] void evaluate_lanes(const std::int32_t* ks, std::int64_t end, std::vector<CrossWrite>& cross) const {
+    using L = LanesOf<N>;
+    Index p[N], q[N];
+    Vec3 spring[N], force[N], torque[N], lever[N];
+    const ShareOf<typename L::V> c = lanes_law<N, false>(ks, p, q, spring);
+    L::unpack(c.force_n, force), L::unpack(c.torque_nm, torque), L::unpack(c.lever_torque_nm, lever);
     for (int l = 0; l < N; ++l) add_share(p[l], q[l], end, {force[l], torque[l], lever[l]});
     for (int l = 0; l < N; ++l) keep_spring(ks[l], q[l], end, spring[l], cross);
+  }
+
+  // The touching pairs ks[0..N) across two ranges, as their j (in this range) sees them: j's share
+  // only; i, in the earlier range, writes the record.
+  template <int N>
+  [[gnu::always_inline]] void evaluate_lanes_as_j(const std::int32_t* ks) const {
+    using L = LanesOf<N>;
+    Index p[N], q[N];
+    Vec3 spring[N], force[N], torque[N];
+    const ShareOf<typename L::V> c = lanes_law<N, true>(ks, p, q, spring);
+    L::unpack(c.force_n, force), L::unpack(c.torque_nm, torque);
+    for (int l = 0; l < N; ++l) force_sum[p[l]] += force[l], torque_sum[p[l]] += torque[l];
   }
 
   // Pair k (i's partner q) touches, with this spring as i left it.
@@ -513,8 +549,8 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release,
                     !release && first_kick_s == 0.5 * model.dt_s,
                     model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
-                    C.second.data(), C.second_pair.data(), C.near_first.data(), C.near.data(), C.i.data(),
-                    C.j.data(), C.second_i.data(), C.local_reach, C.wrapped_from, C.image.data(), C.touching.data(), C.shear_m.data(),
+                    C.near_first.data(), C.near.data(), C.i.data(), C.j.data(), C.local_reach, C.wrapped_until,
+                    C.image.data(), C.touching.data(), C.shear_m.data(),
                     W.start.data(), W.p.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(), s.r_m.data(),
                     s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
@@ -537,7 +573,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     thread_local std::vector<Pass::CrossWrite> cross;
     thread_local Pass::Block block;
     cross.clear();
-    pass.pairs_from_earlier_ranges(begin, end);
+    pass.pairs_from_earlier_ranges(begin, end, block);
     speed2 = stream ? pass.sweep<true>(begin, end, block, cross) : pass.sweep<false>(begin, end, block, cross);
     busy_s[thread] = omp_get_wtime() - start_s;
 #pragma omp barrier

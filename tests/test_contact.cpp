@@ -171,42 +171,42 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
     REQUIRE(running == threads);
     State s = heap.state();
     initialize(m, s);
-    std::int64_t within = 0, across = 0, periodic = 0, mismatches = 0, with_spring = 0, unscanned = 0;
+    std::int64_t within = 0, across = 0, periodic = 0, mismatches = 0, with_spring = 0, unscanned = 0,
+                 one_stretch = 0;
     for (int k = 1; k <= 6000; ++k) {
       if (lopsided) s.split.start_fraction = {0.0, k % 3 ? 0.08 : 0.9, 1.0};
       const std::size_t half = std::size_t(s.split.begin(std::int64_t(s.size()), 1, threads));  // where the ranges meet
       step(m, s);
       if (!check_lists || k % 200 != 0) continue;
       const ContactList& C = s.contacts;
-      std::vector<int> listed(C.pairs(), 0);
       for (std::size_t p = 0; p < s.size(); ++p) {
         for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
-          listed[k] += 1;
+          if (C.i[k] != Index(p)) ++mismatches;
           if (!C.touching[k] && !C.shear_m[k].isZero(0.0)) ++mismatches;
-          // Where a j's pairs reach back to, which bounds the pass's scan for pairs with earlier ranges.
-          if (ContactList::image_x(C.image[k]) == 0 ? C.j[k] - std::int64_t(p) > C.local_reach : C.j[k] < C.wrapped_from)
+          // How far apart a pair's grains are in the order, which bounds the pass's scan for pairs
+          // with earlier ranges.
+          if (ContactList::image_x(C.image[k]) == 0 ? C.j[k] - std::int64_t(p) > C.local_reach
+                                                    : std::int64_t(p) >= C.wrapped_until)
             ++mismatches;
           if (!C.touching[k]) continue;
           ((p < half) == (std::size_t(C.j[k]) < half) ? within : across) += 1;
           periodic += C.image[k] != ContactList::image_flags(0, 0);
           with_spring += !C.shear_m[k].isZero(0.0);
         }
-        for (std::int32_t e = C.second[p]; e < C.second[p + 1]; ++e) {  // listed again under j
-          const std::int32_t k = C.second_pair[e];
-          listed[k] += 2;
-          const Index i = C.second_i[e];
-          if (C.j[k] != Index(p) || k < C.first[i] || k >= C.first[i + 1]) ++mismatches;
-          if (e > C.second[p] && C.second_i[e - 1] > i) ++mismatches;  // ascending i
-        }
       }
-      for (int l : listed) mismatches += l != 3;
-      // Grains of a range from 8 % on that the scan passes over (the lopsided split puts a range there).
-      unscanned += std::max<std::int64_t>(0, C.wrapped_from - (std::int64_t(0.08 * s.size()) + C.local_reach + 1));
+      // Grains before a range from 90 % on (the lopsided split puts one there) that its scan passes
+      // over, and whether the scan of a range from 8 % on takes the grains before it in one stretch.
+      auto begin_at = [&](double fraction) { return std::int64_t(fraction * double(s.size())); };
+      auto local_from = [&](double fraction) { return begin_at(fraction) - C.local_reach; };
+      auto wrapped_to = [&](double fraction) { return std::min(begin_at(fraction), C.wrapped_until); };
+      unscanned += std::max<std::int64_t>(0, local_from(0.9) - wrapped_to(0.9));
+      one_stretch += local_from(0.08) <= wrapped_to(0.08);
     }
     omp_set_num_threads(before);
     INFO(threads << " threads: touching pairs seen within a range " << within << ", across " << across
                  << ", through the periodic boundary " << periodic << ", with a spring " << with_spring
-                 << ", grains the scan for pairs with earlier ranges passes over " << unscanned);
+                 << ", grains the scan for pairs with earlier ranges passes over " << unscanned
+                 << ", checks at which it takes them in one stretch " << one_stretch);
     if (check_lists) {
       CHECK(mismatches == 0);
       CHECK(within > 100);
@@ -214,6 +214,7 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
       CHECK(periodic > 10);
       CHECK(with_spring > 100);
       CHECK(unscanned > 0);
+      CHECK(one_stretch > 0);
     }
     return state_hash(s);
   };
