@@ -16,6 +16,8 @@
 #include <immintrin.h>
 #endif
 
+#include <algorithm>
+
 #include "sim/types.hpp"
 
 namespace flume {
@@ -30,6 +32,7 @@ struct Lanes2 {
   Lanes2(double s) : v(_mm_set1_pd(s)) {}  // implicit, as a double literal is in scalar code
   explicit Lanes2(__m128d x) : v(x) {}
   static Lanes2 of(double lane0, double lane1) { return Lanes2(_mm_set_pd(lane1, lane0)); }
+  static Lanes2 load(const double* s) { return Lanes2(_mm_loadu_pd(s)); }  // s[0], s[1]
   double lane(int k) const { return k == 0 ? _mm_cvtsd_f64(v) : _mm_cvtsd_f64(_mm_unpackhi_pd(v, v)); }
 
   Lanes2& operator+=(Lanes2 b) { return *this = Lanes2(_mm_add_pd(v, b.v)); }
@@ -49,6 +52,8 @@ inline Lanes2 select(Mask2 m, Lanes2 if_set, Lanes2 otherwise) {  // bit by bit:
   return Lanes2(_mm_or_pd(_mm_and_pd(m.bits, if_set.v), _mm_andnot_pd(m.bits, otherwise.v)));
 }
 inline bool any(Mask2 m) { return _mm_movemask_pd(m.bits) != 0; }
+inline Lanes2 max(Lanes2 a, Lanes2 b) { return Lanes2(_mm_max_pd(a.v, b.v)); }
+inline double largest(Lanes2 a) { return std::max(a.lane(0), a.lane(1)); }
 
 #ifdef __AVX__
 // Four contacts at once, in an AVX register, where the build targets AVX (CMakeLists.txt): the
@@ -63,6 +68,7 @@ struct Lanes4 {
   Lanes4(double s) : v(_mm256_set1_pd(s)) {}  // implicit, as a double literal is in scalar code
   explicit Lanes4(__m256d x) : v(x) {}
   static Lanes4 of(double l0, double l1, double l2, double l3) { return Lanes4(_mm256_set_pd(l3, l2, l1, l0)); }
+  static Lanes4 load(const double* s) { return Lanes4(_mm256_loadu_pd(s)); }  // s[0..4)
 
   Lanes4& operator+=(Lanes4 b) { return *this = Lanes4(_mm256_add_pd(v, b.v)); }
   Lanes4& operator-=(Lanes4 b) { return *this = Lanes4(_mm256_sub_pd(v, b.v)); }
@@ -79,6 +85,10 @@ inline Mask4 operator<(Lanes4 a, Lanes4 b) { return {_mm256_cmp_pd(a.v, b.v, _CM
 inline Mask4 operator>(Lanes4 a, Lanes4 b) { return {_mm256_cmp_pd(a.v, b.v, _CMP_GT_OQ)}; }
 inline Lanes4 select(Mask4 m, Lanes4 if_set, Lanes4 otherwise) { return Lanes4(_mm256_blendv_pd(otherwise.v, if_set.v, m.bits)); }
 inline bool any(Mask4 m) { return _mm256_movemask_pd(m.bits) != 0; }
+inline Lanes4 max(Lanes4 a, Lanes4 b) { return Lanes4(_mm256_max_pd(a.v, b.v)); }
+inline double largest(Lanes4 a) {
+  return largest(max(Lanes2(_mm256_castpd256_pd128(a.v)), Lanes2(_mm256_extractf128_pd(a.v, 1))));
+}
 #endif
 
 // The same verbs for one contact, so that a template reads alike for both.
@@ -180,13 +190,15 @@ struct LanesOf<4> {
 // (x0 y0 | z0 x1 | y1 z1). The integration takes grains two at a time so: it reads and writes
 // whole registers, with no shuffles, and each component gets the operation the Vec3 code gives it.
 struct Row2 {
+  static constexpr int kGrains = 2;
+  using Lanes = Lanes2;  // a scalar per grain
   __m128d a, b, c;
   static Row2 load(const Vec3* v) {
     const double* d = v->data();
     return {_mm_loadu_pd(d), _mm_loadu_pd(d + 2), _mm_loadu_pd(d + 4)};
   }
   // Two grains' vectors, each the same: (v0 v1 | v2 v0 | v1 v2).
-  static Row2 twice(const Vec3& v) { return {_mm_set_pd(v.y(), v.x()), _mm_set_pd(v.x(), v.z()), _mm_set_pd(v.z(), v.y())}; }
+  static Row2 same(const Vec3& v) { return {_mm_set_pd(v.y(), v.x()), _mm_set_pd(v.x(), v.z()), _mm_set_pd(v.z(), v.y())}; }
   // Two grains' scalars (s0, s1), over their components: (s0 s0 | s0 s1 | s1 s1).
   static Row2 spread(Lanes2 s) { return {_mm_unpacklo_pd(s.v, s.v), s.v, _mm_unpackhi_pd(s.v, s.v)}; }
   void store(Vec3* out) const {
@@ -209,5 +221,58 @@ inline Row2 operator+(const Row2& p, const Row2& q) { return {_mm_add_pd(p.a, q.
 inline Row2 operator*(const Row2& p, const Row2& q) { return {_mm_mul_pd(p.a, q.a), _mm_mul_pd(p.b, q.b), _mm_mul_pd(p.c, q.c)}; }
 inline Row2 operator/(const Row2& p, const Row2& q) { return {_mm_div_pd(p.a, q.a), _mm_div_pd(p.b, q.b), _mm_div_pd(p.c, q.c)}; }
 inline Row2 operator*(double s, const Row2& q) { return Row2::spread(Lanes2(s)) * q; }
+
+#ifdef __AVX2__
+// Four consecutive grains' vectors, as Row2 takes two, in three AVX registers:
+// (x0 y0 z0 x1 | y1 z1 x2 y2 | z2 x3 y3 z3). No alignment: the pass streams (and so needs
+// aligned stores) only past the cache, where it takes Row2.
+struct Row4 {
+  static constexpr int kGrains = 4;
+  using Lanes = Lanes4;
+  __m256d a, b, c;
+  static Row4 load(const Vec3* v) {
+    const double* d = v->data();
+    return {_mm256_loadu_pd(d), _mm256_loadu_pd(d + 4), _mm256_loadu_pd(d + 8)};
+  }
+  // Four grains' vectors, each the same: (v0 v1 v2 v0 | v1 v2 v0 v1 | v2 v0 v1 v2).
+  static Row4 same(const Vec3& v) {
+    return {_mm256_set_pd(v.x(), v.z(), v.y(), v.x()), _mm256_set_pd(v.y(), v.x(), v.z(), v.y()),
+            _mm256_set_pd(v.z(), v.y(), v.x(), v.z())};
+  }
+  // Four grains' scalars over their components: (s0 s0 s0 s1 | s1 s1 s2 s2 | s2 s3 s3 s3).
+  static Row4 spread(Lanes4 s) {
+    return {_mm256_permute4x64_pd(s.v, _MM_SHUFFLE(1, 0, 0, 0)), _mm256_permute4x64_pd(s.v, _MM_SHUFFLE(2, 2, 1, 1)),
+            _mm256_permute4x64_pd(s.v, _MM_SHUFFLE(3, 3, 3, 2))};
+  }
+  void store(Vec3* out) const {
+    double* o = out->data();
+    _mm256_storeu_pd(o, a), _mm256_storeu_pd(o + 4, b), _mm256_storeu_pd(o + 8, c);
+  }
+  // The four grains' squared norms, (x^2 + y^2) + z^2, in the lane order (0 3 2 1): for bounds.
+  Lanes4 squared_norms() const {
+    const __m256d aa = _mm256_mul_pd(a, a), bb = _mm256_mul_pd(b, b), cc = _mm256_mul_pd(c, c);
+    // x: (aa0 cc1 bb2 aa3); y, rotated by one: (aa1 cc2 bb3 bb0); z, by two: (aa2 cc3 cc0 bb1).
+    const __m256d x2 = _mm256_blend_pd(_mm256_blend_pd(aa, cc, 0b0010), bb, 0b0100);
+    const __m256d y2 = _mm256_permute4x64_pd(_mm256_blend_pd(_mm256_blend_pd(bb, aa, 0b0010), cc, 0b0100),
+                                             _MM_SHUFFLE(0, 3, 2, 1));
+    const __m256d z2 = _mm256_permute4x64_pd(_mm256_blend_pd(_mm256_blend_pd(cc, bb, 0b0010), aa, 0b0100),
+                                             _MM_SHUFFLE(1, 0, 3, 2));
+    return Lanes4(_mm256_add_pd(_mm256_add_pd(x2, y2), z2));
+  }
+};
+inline Row4 operator+(const Row4& p, const Row4& q) {
+  return {_mm256_add_pd(p.a, q.a), _mm256_add_pd(p.b, q.b), _mm256_add_pd(p.c, q.c)};
+}
+inline Row4 operator*(const Row4& p, const Row4& q) {
+  return {_mm256_mul_pd(p.a, q.a), _mm256_mul_pd(p.b, q.b), _mm256_mul_pd(p.c, q.c)};
+}
+inline Row4 operator/(const Row4& p, const Row4& q) {
+  return {_mm256_div_pd(p.a, q.a), _mm256_div_pd(p.b, q.b), _mm256_div_pd(p.c, q.c)};
+}
+inline Row4 operator*(double s, const Row4& q) {
+  const __m256d k = _mm256_set1_pd(s);
+  return {_mm256_mul_pd(k, q.a), _mm256_mul_pd(k, q.b), _mm256_mul_pd(k, q.c)};
+}
+#endif
 
 }  // namespace flume

@@ -398,7 +398,7 @@ struct Pass {
   }
 
   // The same for an ordinary step (see `ordinary`): its two kicks are one product added twice,
-  // and there is no release. V: Vec3 with S = double for one grain; Row2 for two, S too.
+  // and there is no release. V: Vec3 with S = double for one grain; Row2 or Row4 for several, S too.
   template <class V, class S>
   [[gnu::always_inline]] void ordinary_kick_and_drift(const V& vh_p, const V& wh_p, const V& x_p, const V& f, const V& tq,
                                                       const S& kick_v, const S& kick_w, V& v_next, V& w_next,
@@ -430,11 +430,41 @@ struct Pass {
     __builtin_prefetch(&torque_sum[own], 1);
   }
 
+  // An ordinary step's grains from p on, R::kGrains at a time in whole registers (R: Row2 or Row4,
+  // sim/lanes.hpp), while a whole row fits before b1: their kinematics and their sums' reset, as
+  // integrate_block. Returns the first grain not taken; speed2 takes the square of the fastest drift.
+  template <class R, bool kStream>
+  [[gnu::always_inline]] std::int64_t ordinary_rows(std::int64_t p, std::int64_t b1, std::int64_t end,
+                                                    double& speed2) const {
+    using L = typename R::Lanes;
+    const L h(0.5 * dt);
+    const R weight_of_unit_mass = R::same(gravity), zero = R::same(Vec3::Zero());
+    L fastest(0.0);
+    for (; p + R::kGrains <= b1; p += R::kGrains) {
+      if constexpr (kStream) prefetch_partner(p + prefetch_ahead, end);
+      const L inv_m_p = L::load(inv_m + p), inv_i_p = L::load(inv_i + p);
+      R v, w, xn;
+      ordinary_kick_and_drift(R::load(vh + p), R::load(wh + p), R::load(x + p), R::load(force_sum + p),
+                              R::load(torque_sum + p), R::spread(h * inv_m_p), R::spread(h * inv_i_p), v, w, xn);
+      fastest = max(fastest, v.squared_norms());
+      if constexpr (kStream) {
+        v.stream(vh_out + p), w.stream(wh_out + p), xn.stream(x_out + p);
+      } else {
+        v.store(vh_out + p), w.store(wh_out + p), xn.store(x_out + p);
+      }
+      (weight_of_unit_mass / R::spread(inv_m_p)).store(force_sum + p);  // weight_n's expression
+      zero.store(torque_sum + p);
+    }
+    speed2 = std::max(speed2, largest(fastest));
+    return p;
+  }
+
   // Integrates grains [b0, b1) of the range that ends at end, and resets their sums for the next
-  // pass; returns the square of the fastest drift. An ordinary step takes the grains two at a time
-  // from an even one, in whole registers (sim/lanes.hpp). kStream: it then writes the next
-  // kinematics around the cache (the arrays are 16-byte aligned, see streams), which saves reading
-  // each line from memory before writing it over, and prefetches the partners of later blocks.
+  // pass; returns the square of the fastest drift. An ordinary step takes the grains several at a
+  // time, in whole registers: four where the build has AVX2, or two from an even grain when kStream.
+  // kStream: it then writes the next kinematics around the cache (the arrays are 16-byte aligned,
+  // see streams), which saves reading each line from memory before writing it over, and
+  // prefetches the partners of later blocks.
   template <bool kOrdinary, bool kStream>
   double integrate_block(std::int64_t b0, std::int64_t b1, std::int64_t end) const {
     double speed2 = 0;
@@ -452,27 +482,14 @@ struct Pass {
     };
     std::int64_t p = b0;
     if constexpr (kOrdinary) {
-      if (p < b1 && p % 2 != 0) one(p++);
-      const Lanes2 h(0.5 * dt);
-      const Row2 gravity2 = Row2::twice(gravity), zero = Row2::twice(Vec3::Zero());
-      Lanes2 fastest(0.0);
-      for (; p + 1 < b1; p += 2) {
-        if constexpr (kStream) prefetch_partner(p + prefetch_ahead, end);
-        const Lanes2 inv_m_p(_mm_loadu_pd(inv_m + p)), inv_i_p(_mm_loadu_pd(inv_i + p));
-        const Row2 kick_v = Row2::spread(h * inv_m_p), kick_w = Row2::spread(h * inv_i_p);
-        Row2 v, w, xn;
-        ordinary_kick_and_drift(Row2::load(vh + p), Row2::load(wh + p), Row2::load(x + p), Row2::load(force_sum + p),
-                                Row2::load(torque_sum + p), kick_v, kick_w, v, w, xn);
-        fastest = Lanes2(_mm_max_pd(fastest.v, v.squared_norms().v));
-        if constexpr (kStream) {
-          v.stream(vh_out + p), w.stream(wh_out + p), xn.stream(x_out + p);
-        } else {
-          v.store(vh_out + p), w.store(wh_out + p), xn.store(x_out + p);
-        }
-        (gravity2 / Row2::spread(inv_m_p)).store(force_sum + p);  // weight_n's expression
-        zero.store(torque_sum + p);
+      if constexpr (kStream) {
+        if (p < b1 && p % 2 != 0) one(p++);
+      } else {
+#ifdef __AVX2__
+        p = ordinary_rows<Row4, false>(p, b1, end, speed2);
+#endif
       }
-      speed2 = std::max({speed2, fastest.lane(0), fastest.lane(1)});
+      p = ordinary_rows<Row2, kStream>(p, b1, end, speed2);
     }
     for (; p < b1; ++p) one(p);
     return speed2;

@@ -286,12 +286,13 @@ TEST_CASE("the near pairs leave out only pairs that are apart", "[contact][deter
 }
 
 // Past the largest cache the pass prefetches the partners it is about to read and writes the next
-// kinematics around the cache, two grains at a time from an even one (sim/step.cpp). Twin runs of
-// the settling heap, one streaming at every pass and one never, on one thread and on two whose
-// ranges meet at odd and even grains, must end with the same bits. The integration takes the
-// grains two at a time from an even one, and a grain left alone at either end of a range by itself:
-// where the ranges meet at an odd grain, grains 200 and 201 are integrated one at a time, which one
-// thread integrates as a pair. So the runs on one thread and on two must end with the same bits too.
+// kinematics around the cache, two grains at a time from an even one (sim/step.cpp); in the cache
+// it takes them four at a time where the build has AVX2, from any grain, then two, then one. Twin
+// runs of the settling heap, one streaming at every pass and one never, on one thread and on two
+// whose ranges meet at odd and even grains, must end with the same bits. A grain left alone at
+// either end of a range is integrated by itself: where the ranges meet at an odd grain, grains 200
+// and 201 are integrated one at a time when streaming, which one thread integrates as a pair. So
+// the runs on one thread and on two must end with the same bits too.
 TEST_CASE("streaming the grains from memory changes no bits", "[contact][determinism]") {
   const Heap heap = settling_heap();
   Model streamed = heap.model, cached = heap.model;
