@@ -206,7 +206,7 @@ struct Pass {
     const std::int32_t a0 = near_first[b0], a1 = near_first[b1];
     if (block.touches.size() < std::size_t(a1 - a0) + 1) block.touches.resize(std::size_t(a1 - a0) + 1);
     std::int32_t* out = block.touches.data();
-    std::int32_t count = 0;
+    std::int64_t count = 0;  // an index as wide as a pointer: no widening at each store
     for (std::int32_t a = a0; a < a1; ++a) {  // one loop over the pairs: no exit to mispredict per grain
       const ContactList::Near& pair = near[a];
       const std::int32_t k = pair.pair;
@@ -219,8 +219,7 @@ struct Pass {
       // Both tests taken, not one after the other: hit holds for about one near pair in four, with
       // no pattern, so a branch on it would often be mispredicted; a release is rare, its branch
       // predicted.
-      const int released = int(!hit) & touching[k];  // 0 or 1
-      if (released) {
+      if (touching[k] > hit) {  // released: touching at the last pass, apart now
         if (for_both(q, end)) {
           touching[k] = 0;
           shear[k].setZero();
@@ -229,7 +228,7 @@ struct Pass {
         }
       }
     }
-    block.count = count;
+    block.count = std::int32_t(count);
   }
 
   // The contact laws of the block's touching pairs, as their i sees them, several at a time (see
