@@ -9,6 +9,7 @@
 #include <fstream>
 #include <limits>
 #include <string>
+#include <type_traits>
 
 #include "sim/contact_law.hpp"
 #include "sim/neighbors.hpp"
@@ -156,6 +157,20 @@ struct Pass {
     return out;
   }
 
+  // Items [0, count) in groups of lanes (sim/lanes.hpp): each(lanes, n) takes items [n, n + lanes),
+  // lanes a std::integral_constant, four while they last where the build has AVX, then two, then
+  // the odd one. each must be inlined, by `__attribute__((always_inline))` after its parameters: g++
+  // 12 takes `[[gnu::always_inline]]` there for the lambda's type, and calls it out of line.
+  template <class Each>
+  [[gnu::always_inline]] static void in_lanes(std::int64_t count, Each&& each) {
+    std::int64_t n = 0;
+#ifdef __AVX__
+    for (; n + 3 < count; n += 4) each(std::integral_constant<int, 4>{}, n);
+#endif
+    for (; n + 1 < count; n += 2) each(std::integral_constant<int, 2>{}, n);
+    if (n < count) each(std::integral_constant<int, 1>{}, n);
+  }
+
   // Whether i evaluates its pair with q for both (q comes later in i's range, which ends at end)
   // rather than for itself, q doing the same from its side.
   static bool for_both(Index q, std::int64_t end) { return q < end; }
@@ -189,12 +204,9 @@ struct Pass {
       }
     }
     const std::int32_t* touches = block.touches.data();
-    std::int32_t n = 0;
-#ifdef __AVX__
-    for (; n + 3 < count; n += 4) evaluate_lanes_as_j<4>(touches + n);
-#endif
-    for (; n + 1 < count; n += 2) evaluate_lanes_as_j<2>(touches + n);
-    if (n < count) evaluate_lanes_as_j<1>(touches + n);
+    in_lanes(count, [&](auto lanes, std::int64_t n) __attribute__((always_inline)) {
+      evaluate_lanes_as_j<lanes>(touches + n);
+    });
   }
 
   // The overlap tests of the near pairs of grains [b0, b1) as i (the others are apart). The
@@ -235,6 +247,8 @@ struct Pass {
   // sim/lanes.hpp); the springs go back to the records (across ranges, to the cross writes).
   // Their shares are added to the sums as each pair is done (add_share).
   void evaluate_touches(std::int64_t end, Block& block, std::vector<CrossWrite>& cross) const {
+    // The groups written out, not through in_lanes: so, with the same instructions, the 2-thread
+    // pass ran 7 % slower at 10,000 grains (code layout; BENCHMARKS.md, session 20).
     const std::int32_t count = block.count;
     const std::int32_t* touches = block.touches.data();
     std::int32_t n = 0;
@@ -347,13 +361,9 @@ struct Pass {
       }
     }
     const Block::WallTouch* t = touches.data();
-    const std::size_t count = touches.size();
-    std::size_t n = 0;
-#ifdef __AVX__
-    for (; n + 3 < count; n += 4) wall_lanes<4>(t + n);
-#endif
-    for (; n + 1 < count; n += 2) wall_lanes<2>(t + n);
-    if (n < count) wall_lanes<1>(t + n);
+    in_lanes(std::int64_t(touches.size()), [&](auto lanes, std::int64_t n) __attribute__((always_inline)) {
+      wall_lanes<lanes>(t + n);
+    });
   }
 
   // The touching grain-wall pairs t[0..N), one per lane, added to their grains' sums in order.
