@@ -25,7 +25,7 @@ Energy energy(const Model& model, const State& s) {
       const Index q = C.j[k];
       const double overlap = s.r_m[p] + s.r_m[q] - shifts.separation(s.x_m[p], s.x_m[q], C.image[k]).norm();
       if (overlap > 0) e.elastic_j += 0.5 * model.grain_grain.kn_n_per_m * overlap * overlap;
-      e.elastic_j += 0.5 * model.grain_grain.kt_n_per_m * C.shear_m[k].squaredNorm();
+      e.elastic_j += 0.5 * model.grain_grain.kt_n_per_m * C.spring_m(k).squaredNorm();
     }
   const WallPairList& W = s.wall_pairs;
   for (std::size_t k = 0; k < W.size(); ++k) {

@@ -145,7 +145,7 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
       for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
         const Index q = C.j[k];
         const double reach = s.r_m[p] + s.r_m[q] + gap_m;
-        if (all || C.touching[k] ||
+        if (all || C.touching(k) ||
             shifts.separation(s.x_at_build_m[p], s.x_at_build_m[q], C.image[k]).squaredNorm() < reach * reach) {
           part.push_back({k, Index(p), q, C.image[k]});
         }
@@ -203,13 +203,14 @@ void index_contact_lists(State& s, const PairRecords& P) {
   // Pair order groups the pairs by i, keeping the given order within a grain (a search and a
   // checkpoint give them grouped already, so the order is theirs).
   const std::size_t pairs = P.size();
-  C.i.resize(pairs), C.j.resize(pairs), C.image.resize(pairs), C.touching.resize(pairs), C.shear_m.resize(pairs);
+  C.i.resize(pairs), C.j.resize(pairs), C.image.resize(pairs), C.touched_in.resize(pairs), C.shear_m.resize(pairs);
+  C.passes = 1;
   std::vector<std::int32_t> fill(C.first.begin(), C.first.end() - 1);
   for (std::size_t k = 0; k < pairs; ++k) {
     const std::int32_t a = fill[P.i[k]]++;
     C.i[a] = P.i[k], C.j[a] = P.j[k];
     C.image[a] = ContactList::image_flags(P.image_x[k], P.image_y[k]);
-    C.touching[a] = !P.shear[k].isZero(0.0);
+    C.touched_in[a] = P.shear[k].isZero(0.0) ? 0 : C.passes;
     C.shear_m[a] = P.shear[k];
   }
   C.local_reach = 0, C.wrapped_until = 0;
@@ -232,10 +233,11 @@ void index_contact_lists(State& s, const PairRecords& P) {
 PairRecords grain_pairs(const State& s) {
   const ContactList& C = s.contacts;
   PairRecords P;
-  P.i = C.i, P.j = C.j, P.shear = C.shear_m;
-  for (std::uint8_t f : C.image) {
-    P.image_x.push_back(std::int8_t(ContactList::image_x(f)));
-    P.image_y.push_back(std::int8_t(ContactList::image_y(f)));
+  P.i = C.i, P.j = C.j;
+  for (std::size_t k = 0; k < C.pairs(); ++k) {
+    P.image_x.push_back(std::int8_t(ContactList::image_x(C.image[k])));
+    P.image_y.push_back(std::int8_t(ContactList::image_y(C.image[k])));
+    P.shear.push_back(C.spring_m(k));
   }
   return P;
 }

@@ -33,9 +33,18 @@ struct ContactList {
   // Per pair, in pair order:
   std::vector<std::int32_t> first;   // (n + 1): grain p's pairs as i are [first[p], first[p + 1])
   std::vector<Index> i, j;  // i repeats what first says, so that a block's touching pairs name it
-  std::vector<std::uint8_t> image;     // the image flags of j seen from i (no kSecond)
-  std::vector<std::uint8_t> touching;  // in contact at the last evaluation
-  std::vector<Vec3> shear_m;           // tangential spring of i relative to j; zero while apart
+  std::vector<std::uint8_t> image;  // the image flags of j seen from i (no kSecond)
+  // Which pairs touch: each pair holds the number of the last pass that found it touching, so a
+  // pair found apart needs no write (a flag would have to be cleared at each release, and tested
+  // at every overlap test to find the releases). passes counts the passes since the lists were
+  // indexed, from 1; an index marks the pairs touching then as of pass 1.
+  std::vector<std::uint32_t> touched_in;
+  std::uint32_t passes = 1;
+  // The tangential spring of i relative to j: a touching pair's as the last pass left it; what
+  // it holds for any other pair is left from an earlier contact and is never read.
+  std::vector<Vec3> shear_m;
+  bool touching(std::size_t k) const { return touched_in[k] == passes; }  // at the last pass
+  Vec3 spring_m(std::size_t k) const { return touching(k) ? shear_m[k] : Vec3::Zero(); }  // zero while apart
   // How far apart a pair's grains can be in the order (the pass looks only there for pairs across
   // two threads' ranges): j - i <= local_reach [grains] for every pair that does not cross the
   // periodic x boundary, and no pair that does has i >= wrapped_until (0 when none does).

@@ -4,6 +4,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <fstream>
@@ -42,16 +43,15 @@ Vec3 weight_n(const Vec3& gravity_m_s2, double inv_mass_kg) { return gravity_m_s
 // left out is apart, as its test, from either side (the exact mirror), would have found.
 //
 // Everything is held as plain pointers and values, copied into each thread, so that the loops
-// keep them in registers: the touching writes are byte stores, which may alias anything the
-// compiler would otherwise have to reload through State at every pair.
+// keep them in registers: the stores to the records may alias anything the compiler would
+// otherwise have to reload through State at every pair.
 struct Pass {
   struct WallNow {  // a wall where it is at this step (the gate moves)
     Vec3 lo, hi, v;
     bool active;
   };
-  struct CrossWrite {  // a pair across two ranges, as its i left it
+  struct CrossWrite {  // a touching pair across two ranges, with its spring as its i left it
     std::int32_t pair;
-    std::uint8_t touching;
     Vec3 shear_m;
   };
   template <class V>
@@ -102,7 +102,8 @@ struct Pass {
   const Index *i_of, *j_of;
   std::int64_t local_reach, wrapped_until;  // see ContactList
   const std::uint8_t* image;
-  std::uint8_t* touching;
+  std::uint32_t* touched_in;  // see ContactList
+  std::uint32_t last_pass;    // this pass is last_pass + 1
   Vec3* shear;
   const std::int32_t* wall_start;
   const Index* wall_p;
@@ -209,36 +210,24 @@ struct Pass {
     });
   }
 
-  // The overlap tests of the near pairs of grains [b0, b1) as i (the others are apart). The
-  // touching ones go to the block's list; a pair found apart that was touching is released. end
-  // is the end of this thread's range. Always inlined, into each sweep, as it was while each had
-  // its own instance of it: called out of line, the pass ran 5 % slower at 10,000 grains.
-  [[gnu::always_inline]] void find_touches(std::int64_t b0, std::int64_t b1, std::int64_t end, Block& block,
-                                           std::vector<CrossWrite>& cross) const {
+  // The overlap tests of the near pairs of grains [b0, b1) as i (the others are apart): the
+  // touching ones go to the block's list. A pair found apart is left as it is: its record says
+  // it touched at an earlier pass (ContactList::touched_in). Always inlined, into each sweep, as
+  // it was while each had its own instance of it: called out of line, the pass ran 5 % slower
+  // at 10,000 grains.
+  [[gnu::always_inline]] void find_touches(std::int64_t b0, std::int64_t b1, Block& block) const {
     const std::int32_t a0 = near_first[b0], a1 = near_first[b1];
     if (block.touches.size() < std::size_t(a1 - a0) + 1) block.touches.resize(std::size_t(a1 - a0) + 1);
     std::int32_t* out = block.touches.data();
     std::int64_t count = 0;  // an index as wide as a pointer: no widening at each store
     for (std::int32_t a = a0; a < a1; ++a) {  // one loop over the pairs: no exit to mispredict per grain
       const ContactList::Near& pair = near[a];
-      const std::int32_t k = pair.pair;
-      const Index p = pair.i, q = pair.j;
       Vec3 d;
       double dist2;
-      const bool hit = overlap(p, q, pair.image, d, dist2);
-      out[count] = k;  // written always, kept when touching: no branch to mispredict
-      count += hit;
-      // Both tests taken, not one after the other: hit holds for about one near pair in four, with
-      // no pattern, so a branch on it would often be mispredicted; a release is rare, its branch
-      // predicted.
-      if (touching[k] > hit) {  // released: touching at the last pass, apart now
-        if (for_both(q, end)) {
-          touching[k] = 0;
-          shear[k].setZero();
-        } else {
-          cross.push_back({k, 0, Vec3::Zero()});
-        }
-      }
+      // written always, kept when touching: hit holds for about one near pair in four, with no
+      // pattern, so a branch on it would often be mispredicted
+      out[count] = pair.pair;
+      count += overlap(pair.i, pair.j, pair.image, d, dist2);
     }
     block.count = std::int32_t(count);
   }
@@ -271,7 +260,8 @@ struct Pass {
       p[l] = kAsJ ? j_of[k] : i_of[k], q[l] = kAsJ ? i_of[k] : j_of[k];
       // as the test found it: a few operations, not 40 bytes a pair kept
       d[l] = shifts.separation(x[p[l]], x[q[l]], kAsJ ? image[k] | ContactList::kSecond : image[k]);
-      spring[l] = kAsJ ? Vec3(-shear[k]) : shear[k];  // i holds the record
+      const Vec3 record = record_of(k);  // i holds it
+      spring[l] = kAsJ ? Vec3(-record) : record;
     }
     const typename L::V d_lanes = L::vectors(d);
     typename L::V spring_lanes = L::vectors(spring);
@@ -304,13 +294,23 @@ struct Pass {
     for (int l = 0; l < N; ++l) force_sum[p[l]] += force[l], torque_sum[p[l]] += torque[l];
   }
 
-  // Pair k (i's partner q) touches, with this spring as i left it.
+  // The spring pair k holds, as its i sees it: its record's, or none if it was apart at the last
+  // pass. Masked, not branched on: in a bed whose contacts open and close, a touching pair is new
+  // at this pass often enough, and with no pattern, that the branch would be mispredicted.
+  [[gnu::always_inline]] Vec3 record_of(std::int32_t k) const {
+    const std::uint64_t keep = -std::uint64_t(touched_in[k] == last_pass);  // all ones, or zero: +0.0
+    Vec3 spring;
+    for (int c = 0; c < 3; ++c) spring[c] = std::bit_cast<double>(std::bit_cast<std::uint64_t>(shear[k][c]) & keep);
+    return spring;
+  }
+
+  // Pair k (i's partner q) touches at this pass, with this spring as i left it.
   void keep_spring(std::int32_t k, Index q, std::int64_t end, const Vec3& spring, std::vector<CrossWrite>& cross) const {
     if (for_both(q, end)) {
-      touching[k] = 1;
+      touched_in[k] = last_pass + 1;
       shear[k] = spring;
     } else {
-      cross.push_back({k, 1, spring});
+      cross.push_back({k, spring});
     }
   }
 
@@ -510,7 +510,7 @@ struct Pass {
     double speed2 = 0;
     for (std::int64_t b0 = begin; b0 < end; b0 += kBlock) {
       const std::int64_t b1 = std::min(end, b0 + kBlock);
-      find_touches(b0, b1, end, block, cross);
+      find_touches(b0, b1, block);
       evaluate_touches(end, block, cross);
       wall_contacts(b0, b1, block);
       const double block_speed2 =
@@ -572,11 +572,15 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   if (s.force_sum_n.size() != s.size()) reset_sums(model, s);
   ContactList& C = s.contacts;
   WallPairList& W = s.wall_pairs;
+  if (C.passes == std::numeric_limits<std::uint32_t>::max()) {  // the count starts again before it wraps
+    for (std::uint32_t& t : C.touched_in) t = t == C.passes ? 1 : 0;
+    C.passes = 1;
+  }
   const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release,
                     !release && first_kick_s == 0.5 * model.dt_s,
                     model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
                     C.near_first.data(), C.near.data(), C.i.data(), C.j.data(), C.local_reach, C.wrapped_until,
-                    C.image.data(), C.touching.data(), C.shear_m.data(),
+                    C.image.data(), C.touched_in.data(), C.passes, C.shear_m.data(),
                     W.start.data(), W.p.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(), s.r_m.data(),
                     s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
@@ -605,10 +609,11 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
 #pragma omp barrier
     // Every j has read the records it needed: the pairs across ranges take their new state.
     for (const Pass::CrossWrite& w : cross) {
-      pass.touching[w.pair] = w.touching;
+      pass.touched_in[w.pair] = pass.last_pass + 1;
       pass.shear[w.pair] = w.shear_m;
     }
   }
+  ++C.passes;
   s.v_half_m_s.swap(s.v_half_prev_m_s);
   s.w_half_rad_s.swap(s.w_half_prev_rad_s);
   s.kick_share = first_kick_s / (first_kick_s + 0.5 * model.dt_s);

@@ -4,7 +4,10 @@
 #include <catch2/catch.hpp>
 #include <omp.h>
 
+#include <limits>
+
 #include "sim/fill.hpp"
+#include "sim/neighbors.hpp"
 
 #include "support.hpp"
 
@@ -179,19 +182,24 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
       step(m, s);
       if (!check_lists || k % 200 != 0) continue;
       const ContactList& C = s.contacts;
+      const ImageShifts shifts(m);
       for (std::size_t p = 0; p < s.size(); ++p) {
         for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
           if (C.i[k] != Index(p)) ++mismatches;
-          if (!C.touching[k] && !C.shear_m[k].isZero(0.0)) ++mismatches;
+          // The records say touching for just the pairs that overlap where the pass left the grains
+          // (x_m: where it evaluated them), whoever evaluated them and whether or not they were tested.
+          const double reach = s.r_m[p] + s.r_m[C.j[k]];
+          const bool overlaps = shifts.separation(s.x_m[p], s.x_m[C.j[k]], C.image[k]).squaredNorm() < reach * reach;
+          if (C.touching(k) != overlaps) ++mismatches;
           // How far apart a pair's grains are in the order, which bounds the pass's scan for pairs
           // with earlier ranges.
           if (ContactList::image_x(C.image[k]) == 0 ? C.j[k] - std::int64_t(p) > C.local_reach
                                                     : std::int64_t(p) >= C.wrapped_until)
             ++mismatches;
-          if (!C.touching[k]) continue;
+          if (!C.touching(k)) continue;
           ((p < half) == (std::size_t(C.j[k]) < half) ? within : across) += 1;
           periodic += C.image[k] != ContactList::image_flags(0, 0);
-          with_spring += !C.shear_m[k].isZero(0.0);
+          with_spring += !C.spring_m(k).isZero(0.0);
         }
       }
       // Grains before a range from 90 % on (the lopsided split puts one there) that its scan passes
@@ -285,6 +293,41 @@ TEST_CASE("the near pairs leave out only pairs that are apart", "[contact][deter
   CHECK(widenings > 10);
 }
 
+// A pair's record says which pass last found it touching (ContactList::touched_in); the spring
+// it holds otherwise is left from an earlier contact and must never be read, and the count of
+// passes starts again before it wraps, keeping the touching pairs' springs. Twin runs of the
+// settling heap: one as it is, and one with the same pairs touching as of the last pass before
+// the count ends, and a spring of 0.1 mm (a force of the grains' weight many times over) left in
+// every pair that is apart. Both must end with the same bits: a restart that dropped the touching
+// springs, or a pass that read a left spring, would change them.
+TEST_CASE("a pair apart holds no spring, and the count of passes starts again", "[contact][determinism]") {
+  const Heap heap = settling_heap();
+  State plain = heap.state();
+  initialize(heap.model, plain);
+  for (int k = 0; k < 200; ++k) step(heap.model, plain);  // flying grains, colliding
+  State late = plain;
+  ContactList& C = late.contacts;
+  const std::uint32_t last = std::numeric_limits<std::uint32_t>::max();
+  std::int64_t touching = 0, with_spring = 0;
+  for (std::size_t k = 0; k < C.pairs(); ++k) {
+    touching += C.touching(k);
+    with_spring += !C.spring_m(k).isZero(0.0);
+    if (!C.touching(k)) C.shear_m[k] = Vec3(1e-4, -1e-4, 1e-4);
+    C.touched_in[k] = C.touching(k) ? last : last - 1 - std::uint32_t(k % 7);
+  }
+  C.passes = last;
+  const std::int64_t builds = late.rebuilds;
+  step(heap.model, plain), step(heap.model, late);
+  INFO("touching pairs " << touching << ", with a spring " << with_spring << ", rebuilds at the first step "
+                         << late.rebuilds - builds << ", passes counted now " << C.passes);
+  REQUIRE(late.rebuilds == builds);  // so the records were as set, and the count started again
+  CHECK(C.passes == 2);
+  for (int k = 0; k < 100; ++k) step(heap.model, plain), step(heap.model, late);
+  CHECK(touching > 20);
+  CHECK(with_spring > 20);
+  CHECK(state_hash(late) == state_hash(plain));
+}
+
 // Past the largest cache the pass prefetches the partners it is about to read and writes the next
 // kinematics around the cache, two grains at a time from an even one (sim/step.cpp); in the cache
 // it takes them four at a time where the build has AVX2, from any grain, then two, then one. Twin
@@ -315,7 +358,7 @@ TEST_CASE("streaming the grains from memory changes no bits", "[contact][determi
       step(cached, b);
       for (const auto* v : {&a.v_half_prev_m_s, &a.w_half_prev_rad_s, &a.x_next_m})
         misaligned += reinterpret_cast<std::uintptr_t>(v->data()) % 16 != 0;
-      for (const std::uint8_t t : a.contacts.touching) touching += t;
+      for (std::size_t k = 0; k < a.contacts.pairs(); ++k) touching += a.contacts.touching(k);
     }
     INFO(threads << " threads: touching pairs summed over the steps " << touching
                  << ", ranges meeting at an odd grain " << odd_starts << " times, rebuilds " << a.rebuilds);

@@ -187,7 +187,7 @@ EngineRun time_engine(const Bed& bed, int steps) {
   const double seconds = omp_get_wtime() - t0;
   const ContactList& C = s.contacts;
   std::size_t touching = 0;
-  for (std::uint8_t t : C.touching) touching += t;
+  for (std::size_t k = 0; k < C.pairs(); ++k) touching += C.touching(k);
   const double n = double(s.size());
   return {seconds, T, state_hash(s), double(C.pairs()) / n, double(C.near.size()) / n, double(touching) / n};
 }
