@@ -358,7 +358,7 @@ TEST_CASE("streaming the grains from memory changes no bits", "[contact][determi
       step(cached, b);
       for (const auto* v : {&a.v_half_prev_m_s, &a.w_half_prev_rad_s, &a.x_next_m})
         misaligned += reinterpret_cast<std::uintptr_t>(v->data()) % 16 != 0;
-      for (std::size_t k = 0; k < a.contacts.pairs(); ++k) touching += a.contacts.touching(k);
+      for (std::size_t q = 0; q < a.contacts.pairs(); ++q) touching += a.contacts.touching(q);
     }
     INFO(threads << " threads: touching pairs summed over the steps " << touching
                  << ", ranges meeting at an odd grain " << odd_starts << " times, rebuilds " << a.rebuilds);

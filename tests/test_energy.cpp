@@ -45,7 +45,7 @@ GasRun run_gas(double steps_per_contact) {
     step(m, s);
     if (k % 1000 == 0) {
       worst = std::max(worst, std::abs(energy(m, s).total_j() - e0) / e0);
-      for (std::size_t k = 0; k < s.contacts.pairs(); ++k) contacts += s.contacts.touching(k);
+      for (std::size_t q = 0; q < s.contacts.pairs(); ++q) contacts += s.contacts.touching(q);
     }
   }
   return {worst, contacts};
