@@ -234,6 +234,7 @@ PairRecords grain_pairs(const State& s) {
   const ContactList& C = s.contacts;
   PairRecords P;
   P.i = C.i, P.j = C.j;
+  P.image_x.reserve(C.pairs()), P.image_y.reserve(C.pairs()), P.shear.reserve(C.pairs());
   for (std::size_t k = 0; k < C.pairs(); ++k) {
     P.image_x.push_back(std::int8_t(ContactList::image_x(C.image[k])));
     P.image_y.push_back(std::int8_t(ContactList::image_y(C.image[k])));

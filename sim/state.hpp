@@ -1,7 +1,9 @@
 #pragma once
 // The mutable simulation state: grains (struct of arrays), contact lists with their history,
 // and the clock. Everything step() changes lives here; the Model stays untouched.
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <vector>
 
 #include "sim/model.hpp"
@@ -44,7 +46,16 @@ struct ContactList {
   // it holds for any other pair is left from an earlier contact and is never read.
   std::vector<Vec3> shear_m;
   bool touching(std::size_t k) const { return touched_in[k] == passes; }  // at the last pass
-  Vec3 spring_m(std::size_t k) const { return touching(k) ? shear_m[k] : Vec3::Zero(); }  // zero while apart
+  Vec3 spring_m(std::size_t k) const { return spring_of(shear_m[k], touching(k)); }  // zero while apart
+  // A pair's spring from its record: the record's while touching, else none (+0.0). Masked, not
+  // branched on: in a bed whose contacts open and close, the pass finds a touching pair new often
+  // enough, and with no pattern, that the branch would be mispredicted (BENCHMARKS.md, session 21).
+  [[gnu::always_inline]] static Vec3 spring_of(const Vec3& record_m, bool touching) {
+    const std::uint64_t keep = -std::uint64_t(touching);  // all ones, or zero
+    Vec3 spring;
+    for (int c = 0; c < 3; ++c) spring[c] = std::bit_cast<double>(std::bit_cast<std::uint64_t>(record_m[c]) & keep);
+    return spring;
+  }
   // How far apart a pair's grains can be in the order (the pass looks only there for pairs across
   // two threads' ranges): j - i <= local_reach [grains] for every pair that does not cross the
   // periodic x boundary, and no pair that does has i >= wrapped_until (0 when none does).

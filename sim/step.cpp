@@ -4,7 +4,6 @@
 #include <omp.h>
 
 #include <algorithm>
-#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <fstream>
@@ -260,7 +259,7 @@ struct Pass {
       p[l] = kAsJ ? j_of[k] : i_of[k], q[l] = kAsJ ? i_of[k] : j_of[k];
       // as the test found it: a few operations, not 40 bytes a pair kept
       d[l] = shifts.separation(x[p[l]], x[q[l]], kAsJ ? image[k] | ContactList::kSecond : image[k]);
-      const Vec3 record = record_of(k);  // i holds it
+      const Vec3 record = ContactList::spring_of(shear[k], touched_in[k] == last_pass);  // i holds it
       spring[l] = kAsJ ? Vec3(-record) : record;
     }
     const typename L::V d_lanes = L::vectors(d);
@@ -292,16 +291,6 @@ struct Pass {
     const ShareOf<typename L::V> c = lanes_law<N, true>(ks, p, q, spring);
     L::unpack(c.force_n, force), L::unpack(c.torque_nm, torque);
     for (int l = 0; l < N; ++l) force_sum[p[l]] += force[l], torque_sum[p[l]] += torque[l];
-  }
-
-  // The spring pair k holds, as its i sees it: its record's, or none if it was apart at the last
-  // pass. Masked, not branched on: in a bed whose contacts open and close, a touching pair is new
-  // at this pass often enough, and with no pattern, that the branch would be mispredicted.
-  [[gnu::always_inline]] Vec3 record_of(std::int32_t k) const {
-    const std::uint64_t keep = -std::uint64_t(touched_in[k] == last_pass);  // all ones, or zero: +0.0
-    Vec3 spring;
-    for (int c = 0; c < 3; ++c) spring[c] = std::bit_cast<double>(std::bit_cast<std::uint64_t>(shear[k][c]) & keep);
-    return spring;
   }
 
   // Pair k (i's partner q) touches at this pass, with this spring as i left it.
