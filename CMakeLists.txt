@@ -49,7 +49,7 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-missing-field-initi
 # sim/: scene -> model -> state, step(). Knows no file format beyond the scene TOML.
 add_library(flume_sim
   sim/scene.cpp sim/contact_law.cpp sim/model.cpp sim/state.cpp sim/neighbors.cpp
-  sim/step.cpp sim/fill.cpp sim/diagnostics.cpp)
+  sim/step.cpp sim/team.cpp sim/fill.cpp sim/diagnostics.cpp)
 target_include_directories(flume_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(flume_sim PUBLIC Eigen3::Eigen tomlplusplus::tomlplusplus spdlog::spdlog OpenMP::OpenMP_CXX)
 

@@ -1,11 +1,10 @@
 #include "sim/neighbors.hpp"
 
-#include <omp.h>
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
 
+#include "sim/team.hpp"
 #include "sim/walls.hpp"
 
 namespace flume {
@@ -133,15 +132,13 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   C.near_first[0] = 0;
   // Each thread takes a contiguous range of grains, counting from 0; the parts are then joined in
   // order, so the list is the same whatever the thread count.
-  std::vector<std::vector<ContactList::Near>> parts(omp_get_max_threads());
-  int used = 1;
-  auto first_grain = [n](int thread, int threads) { return n * thread / threads; };  // of a thread's range
-#pragma omp parallel
-  {
-    const int thread = omp_get_thread_num(), threads = omp_get_num_threads();
-    if (thread == 0) used = threads;
+  Team& team = Team::current();
+  const int threads = team.size();
+  std::vector<std::vector<ContactList::Near>> parts(threads);
+  auto first_grain = [n, threads](int thread) { return n * thread / threads; };  // of a thread's range
+  team.run([&](int thread) {
     std::vector<ContactList::Near>& part = parts[thread];
-    for (std::size_t p = first_grain(thread, threads), end = first_grain(thread + 1, threads); p < end; ++p) {
+    for (std::size_t p = first_grain(thread), end = first_grain(thread + 1); p < end; ++p) {
       for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
         const Index q = C.j[k];
         const double reach = s.r_m[p] + s.r_m[q] + gap_m;
@@ -152,11 +149,11 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
       }
       C.near_first[p + 1] = std::int32_t(part.size());
     }
-  }
+  });
   C.near.clear();
-  for (int thread = 0; thread < used; ++thread) {
+  for (int thread = 0; thread < threads; ++thread) {
     const std::int32_t before = std::int32_t(C.near.size());
-    for (std::size_t p = first_grain(thread, used), end = first_grain(thread + 1, used); p < end; ++p)
+    for (std::size_t p = first_grain(thread), end = first_grain(thread + 1); p < end; ++p)
       C.near_first[p + 1] += before;
     C.near.insert(C.near.end(), parts[thread].begin(), parts[thread].end());
   }
@@ -326,13 +323,11 @@ void rebuild_neighbors(const Model& model, State& s) {
   // 5. Grain pairs: each thread scans a contiguous range of grains; the per-thread lists are
   //    joined in order, so the list is the same whatever the thread count.
   const double skin = model.skin_m;
-  const int nthreads = omp_get_max_threads();
-  std::vector<PairRecords> parts(nthreads);
-#pragma omp parallel num_threads(nthreads)
-  {
-    PairRecords& part = parts[omp_get_thread_num()];
-#pragma omp for schedule(static)
-    for (std::size_t pi = 0; pi < n; ++pi) {
+  Team& team = Team::current();
+  std::vector<PairRecords> parts(team.size());
+  team.run([&](int thread) {
+    PairRecords& part = parts[thread];
+    for (std::size_t pi = n * thread / team.size(), end = n * (thread + 1) / team.size(); pi < end; ++pi) {
       const Index i = Index(pi);
       const Vec3& xi = s.x_m[i];
       const int c[3] = {g.cell_of(xi, 0), g.cell_of(xi, 1), g.cell_of(xi, 2)};
@@ -367,7 +362,7 @@ void rebuild_neighbors(const Model& model, State& s) {
             }
           }
     }
-  }
+  });
   PairRecords L;
   for (auto& part : parts) {
     L.i.insert(L.i.end(), part.i.begin(), part.i.end());

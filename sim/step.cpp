@@ -13,6 +13,7 @@
 
 #include "sim/contact_law.hpp"
 #include "sim/neighbors.hpp"
+#include "sim/team.hpp"
 #include "sim/walls.hpp"
 
 namespace flume {
@@ -578,14 +579,11 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
                     std::int64_t(s.size()), Pass::kBlock + std::min(C.local_reach, Pass::kMostAhead)};
   const std::int64_t n = std::int64_t(s.size());
   const bool stream = streams(model, s);
-  double speed2 = 0;  // of the fastest drift
-  std::vector<double> busy_s(omp_get_max_threads(), 0.0);
-  int running = 1;
-#pragma omp parallel reduction(max : speed2)
-  {
+  Team& team = Team::current();
+  const int threads = team.size();
+  std::vector<double> busy_s(threads, 0.0), speed2_of(threads, 0.0);
+  team.run([&](int thread) {
     const Pass pass = shared;
-    const int threads = omp_get_num_threads(), thread = omp_get_thread_num();
-    if (thread == 0) running = threads;
     const std::int64_t begin = s.split.begin(n, thread, threads), end = s.split.begin(n, thread + 1, threads);
     const double start_s = omp_get_wtime();
     // Kept from step to step: no allocation.
@@ -593,15 +591,16 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     thread_local Pass::Block block;
     cross.clear();
     pass.pairs_from_earlier_ranges(begin, end, block);
-    speed2 = stream ? pass.sweep<true>(begin, end, block, cross) : pass.sweep<false>(begin, end, block, cross);
+    speed2_of[thread] = stream ? pass.sweep<true>(begin, end, block, cross) : pass.sweep<false>(begin, end, block, cross);
     busy_s[thread] = omp_get_wtime() - start_s;
-#pragma omp barrier
+    team.barrier();
     // Every j has read the records it needed: the pairs across ranges take their new state.
     for (const Pass::CrossWrite& w : cross) {
       pass.touched_in[w.pair] = pass.last_pass + 1;
       pass.shear[w.pair] = w.shear_m;
     }
-  }
+  });
+  const double speed2 = *std::max_element(speed2_of.begin(), speed2_of.end());  // of the fastest drift
   ++C.passes;
   s.v_half_m_s.swap(s.v_half_prev_m_s);
   s.w_half_rad_s.swap(s.w_half_prev_rad_s);
@@ -611,7 +610,6 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   // distance from the build without reading where the lists were built: a stream less per grain.
   constexpr double kDriftRounding_m = 1e-12;
   s.next_moved_bound_m = moved_m + model.dt_s * std::sqrt(speed2) + kDriftRounding_m;
-  busy_s.resize(running);
   rebalance(s.split, n, busy_s);
 }
 

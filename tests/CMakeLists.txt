@@ -14,6 +14,7 @@ flume_test(test_incline test_incline.cpp)
 flume_test(test_energy test_energy.cpp)
 flume_test(test_walls test_walls.cpp)
 flume_test(test_run test_run.cpp)
+flume_test(test_team test_team.cpp)
 include(scene_tests.cmake)
 
 # The EX set-up against the independent LIGGGHTS runs EX and EX2 of ../shared/lab-examples:

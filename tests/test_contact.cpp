@@ -8,6 +8,7 @@
 
 #include "sim/fill.hpp"
 #include "sim/neighbors.hpp"
+#include "sim/team.hpp"
 
 #include "support.hpp"
 
@@ -167,11 +168,8 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
   const int before = omp_get_max_threads();
   auto run = [&](int threads, bool check_lists, bool lopsided = false) {
     omp_set_num_threads(threads);
-    int running = 0;  // the ranges split where the test counts them only if this many threads run
-#pragma omp parallel
-#pragma omp single
-    running = omp_get_num_threads();
-    REQUIRE(running == threads);
+    // the ranges split where the test counts them only if this many threads run the pass
+    REQUIRE(Team::current().size() == threads);
     State s = heap.state();
     initialize(m, s);
     std::int64_t within = 0, across = 0, periodic = 0, mismatches = 0, with_spring = 0, unscanned = 0,

@@ -1,0 +1,75 @@
+// The threads that share the engine's passes (sim/team.hpp): a job runs once on each thread and
+// is done when run returns, a barrier lets no thread past before all have come, and the team
+// follows OpenMP's thread count.
+#include <catch2/catch.hpp>
+#include <omp.h>
+
+#include <atomic>
+#include <chrono>
+#include <thread>
+#include <vector>
+
+#include "sim/team.hpp"
+
+using namespace flume;
+
+TEST_CASE("a team's job runs once on each thread and is done when run returns", "[team]") {
+  for (int threads : {1, 2, 3}) {
+    Team team(threads);
+    REQUIRE(team.size() == threads);
+    std::vector<int> runs(threads, 0);
+    std::vector<std::thread::id> ids(threads);
+    int late = 0;  // workers whose job had not ended when run returned
+    for (int round = 0; round < 3; ++round) {
+      std::vector<std::atomic<bool>> done(threads);
+      team.run([&](int thread) {
+        ++runs[thread];
+        ids[thread] = std::this_thread::get_id();
+        if (thread != 0) std::this_thread::sleep_for(std::chrono::milliseconds(2));  // the caller finishes first
+        done[thread] = true;
+      });
+      for (int t = 0; t < threads; ++t) late += !done[t];
+      // Longer than the workers spin (about 80 us): the next job must wake them from sleep.
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    INFO(threads << " threads");
+    CHECK(late == 0);
+    for (int t = 0; t < threads; ++t) CHECK(runs[t] == 3);
+    CHECK(ids[0] == std::this_thread::get_id());
+    for (int t = 1; t < threads; ++t) CHECK(ids[t] != ids[0]);
+  }
+}
+
+TEST_CASE("a team's barrier lets no thread past before every thread has come", "[team]") {
+  for (int threads : {2, 3, 4}) {  // 3 and 4 are more than this machine's cores: the threads then sleep, not spin
+    Team team(threads);
+    constexpr int kRounds = 5000;
+    std::vector<std::atomic<int>> arrived(threads);
+    std::atomic<int> early{0};  // a thread past the barrier saw another that had not arrived
+    team.run([&](int thread) {
+      for (int round = 1; round <= kRounds; ++round) {
+        arrived[thread].store(round, std::memory_order_relaxed);
+        team.barrier();
+        for (int t = 0; t < threads; ++t) early += arrived[t].load(std::memory_order_relaxed) < round;
+        team.barrier();  // no thread arrives at the next round before all have looked
+      }
+    });
+    INFO(threads << " threads, " << kRounds << " rounds");
+    CHECK(early == 0);
+    for (int t = 0; t < threads; ++t) CHECK(arrived[t] == kRounds);
+  }
+}
+
+TEST_CASE("the team of the calling thread has as many threads as OpenMP is set to", "[team]") {
+  const int before = omp_get_max_threads();
+  for (int threads : {1, 3, 2}) {
+    omp_set_num_threads(threads);
+    CHECK(Team::current().size() == threads);
+  }
+  // Within an OpenMP parallel region, as a nested region: one thread each.
+  std::atomic<int> nested_larger{0};
+#pragma omp parallel num_threads(2)
+  nested_larger += Team::current().size() != 1;
+  CHECK(nested_larger == 0);
+  omp_set_num_threads(before);
+}
