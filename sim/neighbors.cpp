@@ -121,42 +121,58 @@ Grid make_grid(const Model& model, const State& s) {
 }
 
 // The near pairs: the touching ones, and those whose gap at the build was under gap_m (every pair
-// when gap_m is infinite or the build's positions are not known).
+// when gap_m is infinite or the build's positions are not known). Each takes its contact from the
+// near pairs it replaces: a touching pair is near in both.
 void index_near_pairs(const Model& model, State& s, double gap_m) {
   ContactList& C = s.contacts;
   const std::size_t n = s.size();
   const bool all = std::isinf(gap_m) || s.x_at_build_m.size() != n;
   const ImageShifts shifts(model);
   C.near_gap_m = all ? std::numeric_limits<double>::infinity() : gap_m;
-  C.near_first.resize(n + 1);
-  C.near_first[0] = 0;
+  std::vector<std::int32_t> near_first(n + 1);
+  near_first[0] = 0;
   // Each thread takes a contiguous range of grains, counting from 0; the parts are then joined in
   // order, so the list is the same whatever the thread count.
   Team& team = Team::current();
   const int threads = team.size();
-  std::vector<std::vector<ContactList::Near>> parts(threads);
+  struct Part {
+    std::vector<ContactList::Near> near;
+    std::vector<ContactList::Contact> contact;
+  };
+  std::vector<Part> parts(threads);
   auto first_grain = [n, threads](int thread) { return n * thread / threads; };  // of a thread's range
   team.run([&](int thread) {
-    std::vector<ContactList::Near>& part = parts[thread];
+    Part& part = parts[thread];
     for (std::size_t p = first_grain(thread), end = first_grain(thread + 1); p < end; ++p) {
       for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
         const Index q = C.j[k];
         const double reach = s.r_m[p] + s.r_m[q] + gap_m;
-        if (all || C.touching(k) ||
+        const bool touching = C.touching(k);
+        if (all || touching ||
             shifts.separation(s.x_at_build_m[p], s.x_at_build_m[q], C.image[k]).squaredNorm() < reach * reach) {
-          part.push_back({k, Index(p), q, C.image[k]});
+          part.near.push_back({k, Index(p), q, C.image[k]});
+          part.contact.push_back(touching ? C.contact[C.near_of[k]] : ContactList::Contact{0, Vec3::Zero()});
         }
       }
-      C.near_first[p + 1] = std::int32_t(part.size());
+      near_first[p + 1] = std::int32_t(part.near.size());
     }
   });
-  C.near.clear();
+  // Joined into lists of their own size: the lists they replace may hold every pair (see
+  // index_contact_lists), and would keep that room.
+  std::size_t total = 0;
+  for (const Part& part : parts) total += part.near.size();
+  std::vector<ContactList::Near> near;
+  std::vector<ContactList::Contact> contact;
+  near.reserve(total), contact.reserve(total);
   for (int thread = 0; thread < threads; ++thread) {
-    const std::int32_t before = std::int32_t(C.near.size());
-    for (std::size_t p = first_grain(thread), end = first_grain(thread + 1); p < end; ++p)
-      C.near_first[p + 1] += before;
-    C.near.insert(C.near.end(), parts[thread].begin(), parts[thread].end());
+    const std::int32_t before = std::int32_t(near.size());
+    for (std::size_t p = first_grain(thread), end = first_grain(thread + 1); p < end; ++p) near_first[p + 1] += before;
+    near.insert(near.end(), parts[thread].near.begin(), parts[thread].near.end());
+    contact.insert(contact.end(), parts[thread].contact.begin(), parts[thread].contact.end());
   }
+  C.near_first = std::move(near_first), C.near = std::move(near), C.contact = std::move(contact);
+  C.near_of.assign(C.pairs(), -1);
+  for (std::size_t a = 0; a < C.near.size(); ++a) C.near_of[C.near[a].pair] = std::int32_t(a);
 }
 
 // The near pairs' bound holds with room for rounding (positions are known to about 1e-15 m).
@@ -200,21 +216,26 @@ void index_contact_lists(State& s, const PairRecords& P) {
   // Pair order groups the pairs by i, keeping the given order within a grain (a search and a
   // checkpoint give them grouped already, so the order is theirs).
   const std::size_t pairs = P.size();
-  C.i.resize(pairs), C.j.resize(pairs), C.image.resize(pairs), C.touched_in.resize(pairs), C.shear_m.resize(pairs);
+  C.j.resize(pairs), C.image.resize(pairs);
+  // Until update_near_pairs chooses the near pairs, every pair is near, in pair order, with the
+  // contact it was given.
+  C.near.resize(pairs), C.contact.resize(pairs), C.near_of.resize(pairs);
   C.passes = 1;
   std::vector<std::int32_t> fill(C.first.begin(), C.first.end() - 1);
   for (std::size_t k = 0; k < pairs; ++k) {
     const std::int32_t a = fill[P.i[k]]++;
-    C.i[a] = P.i[k], C.j[a] = P.j[k];
+    C.j[a] = P.j[k];
     C.image[a] = ContactList::image_flags(P.image_x[k], P.image_y[k]);
-    C.touched_in[a] = P.shear[k].isZero(0.0) ? 0 : C.passes;
-    C.shear_m[a] = P.shear[k];
+    C.near[a] = {a, P.i[k], C.j[a], C.image[a]};
+    C.contact[a] = {P.shear[k].isZero(0.0) ? 0 : C.passes, P.shear[k]};
+    C.near_of[a] = a;
   }
   C.local_reach = 0, C.wrapped_until = 0;
-  for (std::size_t k = 0; k < pairs; ++k) {
-    if (ContactList::image_x(C.image[k]) == 0) C.local_reach = std::max<std::int64_t>(C.local_reach, C.j[k] - C.i[k]);
-    else C.wrapped_until = std::max<std::int64_t>(C.wrapped_until, C.i[k] + 1);
-  }
+  for (std::size_t p = 0; p < n; ++p)
+    for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
+      if (ContactList::image_x(C.image[k]) == 0) C.local_reach = std::max<std::int64_t>(C.local_reach, C.j[k] - std::int64_t(p));
+      else C.wrapped_until = std::max<std::int64_t>(C.wrapped_until, std::int64_t(p) + 1);
+    }
   WallPairList& W = s.wall_pairs;
   W.force.assign(W.size(), Vec3::Zero());
   W.touching.resize(W.size());
@@ -222,7 +243,7 @@ void index_contact_lists(State& s, const PairRecords& P) {
   W.start.assign(n + 1, 0);
   for (std::size_t k = 0; k < W.size(); ++k) ++W.start[W.p[k] + 1];
   for (std::size_t p = 0; p < n; ++p) W.start[p + 1] += W.start[p];
-  // Not indexed: the next update_near_pairs chooses them.
+  // Not indexed by grain: the next update_near_pairs chooses the near pairs.
   C.near_first.clear();
   C.near_gap_m = std::numeric_limits<double>::infinity();
 }
@@ -230,7 +251,9 @@ void index_contact_lists(State& s, const PairRecords& P) {
 PairRecords grain_pairs(const State& s) {
   const ContactList& C = s.contacts;
   PairRecords P;
-  P.i = C.i, P.j = C.j;
+  P.j = C.j;
+  P.i.reserve(C.pairs());
+  for (std::size_t p = 0; p + 1 < C.first.size(); ++p) P.i.insert(P.i.end(), C.first[p + 1] - C.first[p], Index(p));
   P.image_x.reserve(C.pairs()), P.image_y.reserve(C.pairs()), P.shear.reserve(C.pairs());
   for (std::size_t k = 0; k < C.pairs(); ++k) {
     P.image_x.push_back(std::int8_t(ContactList::image_x(C.image[k])));

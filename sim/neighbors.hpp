@@ -19,10 +19,10 @@ double farthest_from_build_m(const State& state);
 // Wraps periodic positions, drops grains past the outlet, re-sorts and rebuilds both lists.
 void rebuild_neighbors(const Model& model, State& state);
 
-// Lays out the grain pairs for the pass (state.contacts: in pair order, and indexed by grain as
-// j) and indexes the grain-wall pairs by grain, after a rebuild or when a checkpoint restores
-// them. A spring that is not zero marks a
-// touching contact, which is released when next found apart.
+// Lays out the grain pairs for the pass (state.contacts, in pair order, each one near until
+// update_near_pairs chooses) and indexes the grain-wall pairs by grain, after a rebuild or when a
+// checkpoint restores them. A spring that is not zero marks a touching contact, which is released
+// when next found apart.
 void index_contact_lists(State& state, const PairRecords& pairs);
 
 // The near pairs. A pair whose gap was g when the lists were built cannot touch while no grain is

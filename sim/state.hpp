@@ -21,9 +21,8 @@ struct PairRecords {
 };
 
 // The same pairs as the pass uses them. Each pair is kept once, in pair order (grouped by i,
-// ascending), with what it carries while touching: i visits its pairs as they lie. A pair
-// whose two grains fall in different threads' ranges is also evaluated by its j (see step.cpp),
-// which finds it through a second index, by grain as j. Either grain can evaluate a pair, with
+// ascending): i visits its pairs as they lie. A pair whose two grains fall in different threads'
+// ranges is also evaluated by its j (see step.cpp). Either grain can evaluate a pair, with
 // mirrored arithmetic (the periodic shift is always applied to the pair's j), so what j
 // computes is the exact negative of what i computes, and Newton's third law holds to the bit,
 // whoever evaluates.
@@ -33,20 +32,51 @@ struct ContactList {
   static constexpr std::uint8_t kShiftBits = 0x1f;  // what the separation depends on
 
   // Per pair, in pair order:
-  std::vector<std::int32_t> first;   // (n + 1): grain p's pairs as i are [first[p], first[p + 1])
-  std::vector<Index> i, j;  // i repeats what first says, so that a block's touching pairs name it
-  std::vector<std::uint8_t> image;  // the image flags of j seen from i (no kSecond)
-  // Which pairs touch: each pair holds the number of the last pass that found it touching, so a
-  // pair found apart needs no write (a flag would have to be cleared at each release, and tested
-  // at every overlap test to find the releases). passes counts the passes since the lists were
-  // indexed, from 1; an index marks the pairs touching then as of pass 1.
-  std::vector<std::uint32_t> touched_in;
+  std::vector<std::int32_t> first;   // (n + 1): grain p's pairs, as their i, are [first[p], first[p + 1])
+  std::vector<Index> j;
+  std::vector<std::uint8_t> image;   // the image flags of j seen from i (no kSecond)
+  // How far apart a pair's grains can be in the order (the pass looks only there for pairs across
+  // two threads' ranges): j - i <= local_reach [grains] for every pair that does not cross the
+  // periodic x boundary, and no pair that does has i >= wrapped_until (0 when none does).
+  std::int64_t local_reach = 0, wrapped_until = 0;
+
+  // The near pairs, which the pass tests as i (sim/neighbors.hpp), by grain (CSR), in pair order.
+  // Every touching pair is near, so only the near pairs carry a contact: the pass reads and writes
+  // the records of one list, in the order it tests them, not records scattered among twice as many
+  // pairs (BENCHMARKS.md, session 22).
+  std::vector<std::int32_t> near_first;  // (n + 1): grain p's are [near_first[p], near_first[p + 1]); empty until chosen
+  struct Near {  // a near pair: the pair, with its grains and image flags copied so that the tests
+    std::int32_t pair;  // read one stream, not three pair arrays through the pair
+    Index i, j;
+    std::uint8_t image;
+  };
+  std::vector<Near> near;
+  // What a near pair carries, apart from near: the pass writes these, and another thread's scan
+  // reads near's lines, which so stay unwritten.
+  struct Contact {
+    // The number of the last pass that found the pair touching: a pair found apart needs no
+    // write (a flag would have to be cleared at each release, and tested at every overlap test
+    // to find the releases). passes counts the passes since the lists were indexed, from 1; an
+    // index marks the pairs touching then as of pass 1.
+    std::uint32_t touched_in;
+    // The tangential spring of i relative to j: a touching pair's as the last pass left it; what
+    // it holds for any other pair is left from an earlier contact and is never read.
+    Vec3 shear_m;
+  };
+  std::vector<Contact> contact;              // per near pair
+  std::vector<std::int32_t> near_of;         // per pair: its place in near, or -1 (not near, so apart)
   std::uint32_t passes = 1;
-  // The tangential spring of i relative to j: a touching pair's as the last pass left it; what
-  // it holds for any other pair is left from an earlier contact and is never read.
-  std::vector<Vec3> shear_m;
-  bool touching(std::size_t k) const { return touched_in[k] == passes; }  // at the last pass
-  Vec3 spring_m(std::size_t k) const { return spring_of(shear_m[k], touching(k)); }  // zero while apart
+  double near_gap_m = 0;  // near: the pairs whose gap at the build was under this, and the touching ones
+
+  std::size_t pairs() const { return j.size(); }
+  bool touching(std::size_t k) const {  // at the last pass
+    const std::int32_t a = near_of[k];
+    return a >= 0 && contact[a].touched_in == passes;
+  }
+  Vec3 spring_m(std::size_t k) const {  // zero while apart
+    const std::int32_t a = near_of[k];
+    return a < 0 ? Vec3::Zero() : spring_of(contact[a].shear_m, contact[a].touched_in == passes);
+  }
   // A pair's spring from its record: the record's while touching, else none (+0.0). Masked, not
   // branched on: in a bed whose contacts open and close, the pass finds a touching pair new often
   // enough, and with no pattern, that the branch would be mispredicted (BENCHMARKS.md, session 21).
@@ -56,20 +86,6 @@ struct ContactList {
     for (int c = 0; c < 3; ++c) spring[c] = std::bit_cast<double>(std::bit_cast<std::uint64_t>(record_m[c]) & keep);
     return spring;
   }
-  // How far apart a pair's grains can be in the order (the pass looks only there for pairs across
-  // two threads' ranges): j - i <= local_reach [grains] for every pair that does not cross the
-  // periodic x boundary, and no pair that does has i >= wrapped_until (0 when none does).
-  std::int64_t local_reach = 0, wrapped_until = 0;
-  // The near pairs, which the pass tests as i (sim/neighbors.hpp), by grain (CSR), in pair order:
-  std::vector<std::int32_t> near_first;  // (n + 1): grain p's are [near_first[p], near_first[p + 1])
-  struct Near {  // a near pair: the pair, with its grains and image flags copied so that the tests
-    std::int32_t pair;  // read one stream, not three pair arrays through the pair
-    Index i, j;
-    std::uint8_t image;
-  };
-  std::vector<Near> near;
-  double near_gap_m = 0;  // near: the pairs whose gap at the build was under this, and the touching ones
-  std::size_t pairs() const { return j.size(); }
 
   static std::uint8_t image_flags(int image_x, int image_y) { return std::uint8_t((image_x + 1) | ((image_y + 1) << 2)); }
   static int image_x(std::uint8_t f) { return (f & 3) - 1; }

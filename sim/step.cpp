@@ -51,7 +51,7 @@ struct Pass {
     bool active;
   };
   struct CrossWrite {  // a touching pair across two ranges, with its spring as its i left it
-    std::int32_t pair;
+    std::int32_t near;  // the pair's place in the near pairs
     Vec3 shear_m;
   };
   template <class V>
@@ -72,7 +72,7 @@ struct Pass {
   // other, can overlap their chains of divisions and roots. Each sum still takes its terms in
   // the order a grain-by-grain loop would.
   struct Block {
-    std::vector<std::int32_t> touches;  // the touching pairs, in pair order (room for all the block's, plus one)
+    std::vector<std::int32_t> touches;  // the touching pairs' places in near, in pair order (room for all the block's, plus one)
     std::int32_t count = 0;             // touching pairs
     struct WallTouch {                  // a touching grain-wall pair, with its geometry
       std::int32_t k;                   // the pair, an index into the wall lists
@@ -99,12 +99,9 @@ struct Pass {
   ImageShifts shifts;
   const std::int32_t* near_first;
   const ContactList::Near* near;
-  const Index *i_of, *j_of;
+  ContactList::Contact* contact;  // of each near pair
   std::int64_t local_reach, wrapped_until;  // see ContactList
-  const std::uint8_t* image;
-  std::uint32_t* touched_in;  // see ContactList
-  std::uint32_t last_pass;    // this pass is last_pass + 1
-  Vec3* shear;
+  std::uint32_t last_pass;  // this pass is last_pass + 1
   const std::int32_t* wall_start;
   const Index* wall_p;
   const std::int16_t* wall_of;
@@ -200,7 +197,7 @@ struct Pass {
         if (q < begin || q >= end) continue;  // within an earlier range, or in a later one
         Vec3 d;
         double dist2;
-        out[count] = pair.pair;
+        out[count] = a;
         count += overlap(q, pair.i, pair.image | ContactList::kSecond, d, dist2);
       }
     }
@@ -212,7 +209,7 @@ struct Pass {
 
   // The overlap tests of the near pairs of grains [b0, b1) as i (the others are apart): the
   // touching ones go to the block's list. A pair found apart is left as it is: its record says
-  // it touched at an earlier pass (ContactList::touched_in). Always inlined, into each sweep, as
+  // it touched at an earlier pass (ContactList::Contact). Always inlined, into each sweep, as
   // it was while each had its own instance of it: called out of line, the pass ran 5 % slower
   // at 10,000 grains.
   [[gnu::always_inline]] void find_touches(std::int64_t b0, std::int64_t b1, Block& block) const {
@@ -226,7 +223,7 @@ struct Pass {
       double dist2;
       // written always, kept when touching: hit holds for about one near pair in four, with no
       // pattern, so a branch on it would often be mispredicted
-      out[count] = pair.pair;
+      out[count] = a;
       count += overlap(pair.i, pair.j, pair.image, d, dist2);
     }
     block.count = std::int32_t(count);
@@ -248,19 +245,20 @@ struct Pass {
     if (n < count) evaluate_lanes<1>(touches + n, end, cross);  // the odd one
   }
 
-  // The touching pairs ks[0..N), one per lane, seen from their i (kAsJ false) or their j: each
-  // lane's grain p, its partner q, and the pair's share for p; spring, as p sees it, updated.
+  // The touching near pairs ks[0..N), one per lane, seen from their i (kAsJ false) or their j:
+  // each lane's grain p, its partner q, and the pair's share for p; spring, as p sees it, updated.
   template <int N, bool kAsJ>
   [[gnu::always_inline]] ShareOf<typename LanesOf<N>::V> lanes_law(const std::int32_t* ks, Index (&p)[N], Index (&q)[N],
                                                                    Vec3 (&spring)[N]) const {
     using L = LanesOf<N>;
     Vec3 d[N];
     for (int l = 0; l < N; ++l) {
-      const std::int32_t k = ks[l];
-      p[l] = kAsJ ? j_of[k] : i_of[k], q[l] = kAsJ ? i_of[k] : j_of[k];
+      const ContactList::Near& pair = near[ks[l]];
+      const ContactList::Contact& c = contact[ks[l]];
+      p[l] = kAsJ ? pair.j : pair.i, q[l] = kAsJ ? pair.i : pair.j;
       // as the test found it: a few operations, not 40 bytes a pair kept
-      d[l] = shifts.separation(x[p[l]], x[q[l]], kAsJ ? image[k] | ContactList::kSecond : image[k]);
-      const Vec3 record = ContactList::spring_of(shear[k], touched_in[k] == last_pass);  // i holds it
+      d[l] = shifts.separation(x[p[l]], x[q[l]], kAsJ ? pair.image | ContactList::kSecond : pair.image);
+      const Vec3 record = ContactList::spring_of(c.shear_m, c.touched_in == last_pass);  // i holds it
       spring[l] = kAsJ ? Vec3(-record) : record;
     }
     const typename L::V d_lanes = L::vectors(d);
@@ -294,13 +292,12 @@ struct Pass {
     for (int l = 0; l < N; ++l) force_sum[p[l]] += force[l], torque_sum[p[l]] += torque[l];
   }
 
-  // Pair k (i's partner q) touches at this pass, with this spring as i left it.
-  void keep_spring(std::int32_t k, Index q, std::int64_t end, const Vec3& spring, std::vector<CrossWrite>& cross) const {
+  // Near pair a (i's partner q) touches at this pass, with this spring as i left it.
+  void keep_spring(std::int32_t a, Index q, std::int64_t end, const Vec3& spring, std::vector<CrossWrite>& cross) const {
     if (for_both(q, end)) {
-      touched_in[k] = last_pass + 1;
-      shear[k] = spring;
+      contact[a] = {last_pass + 1, spring};
     } else {
-      cross.push_back({k, spring});
+      cross.push_back({a, spring});
     }
   }
 
@@ -563,14 +560,13 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   ContactList& C = s.contacts;
   WallPairList& W = s.wall_pairs;
   if (C.passes == std::numeric_limits<std::uint32_t>::max()) {  // the count starts again before it wraps
-    for (std::uint32_t& t : C.touched_in) t = t == C.passes ? 1 : 0;
+    for (ContactList::Contact& c : C.contact) c.touched_in = c.touched_in == C.passes ? 1 : 0;
     C.passes = 1;
   }
   const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release,
                     !release && first_kick_s == 0.5 * model.dt_s,
                     model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
-                    C.near_first.data(), C.near.data(), C.i.data(), C.j.data(), C.local_reach, C.wrapped_until,
-                    C.image.data(), C.touched_in.data(), C.passes, C.shear_m.data(),
+                    C.near_first.data(), C.near.data(), C.contact.data(), C.local_reach, C.wrapped_until, C.passes,
                     W.start.data(), W.p.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(), s.r_m.data(),
                     s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
@@ -595,10 +591,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     busy_s[thread] = omp_get_wtime() - start_s;
     team.barrier();
     // Every j has read the records it needed: the pairs across ranges take their new state.
-    for (const Pass::CrossWrite& w : cross) {
-      pass.touched_in[w.pair] = pass.last_pass + 1;
-      pass.shear[w.pair] = w.shear_m;
-    }
+    for (const Pass::CrossWrite& w : cross) pass.contact[w.near] = {pass.last_pass + 1, w.shear_m};
   });
   const double speed2 = *std::max_element(speed2_of.begin(), speed2_of.end());  // of the fastest drift
   ++C.passes;

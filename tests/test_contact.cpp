@@ -183,7 +183,6 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
       const ImageShifts shifts(m);
       for (std::size_t p = 0; p < s.size(); ++p) {
         for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
-          if (C.i[k] != Index(p)) ++mismatches;
           // The records say touching for just the pairs that overlap where the pass left the grains
           // (x_m: where it evaluated them), whoever evaluated them and whether or not they were tested.
           const double reach = s.r_m[p] + s.r_m[C.j[k]];
@@ -291,7 +290,7 @@ TEST_CASE("the near pairs leave out only pairs that are apart", "[contact][deter
   CHECK(widenings > 10);
 }
 
-// A pair's record says which pass last found it touching (ContactList::touched_in); the spring
+// A pair's record says which pass last found it touching (ContactList::Contact); the spring
 // it holds otherwise is left from an earlier contact and must never be read, and the count of
 // passes starts again before it wraps, keeping the touching pairs' springs. Twin runs of the
 // settling heap: one as it is, and one with the same pairs touching as of the last pass before
@@ -310,8 +309,12 @@ TEST_CASE("a pair apart holds no spring, and the count of passes starts again", 
   for (std::size_t k = 0; k < C.pairs(); ++k) {
     touching += C.touching(k);
     with_spring += !C.spring_m(k).isZero(0.0);
-    if (!C.touching(k)) C.shear_m[k] = Vec3(1e-4, -1e-4, 1e-4);
-    C.touched_in[k] = C.touching(k) ? last : last - 1 - std::uint32_t(k % 7);
+  }
+  for (std::size_t a = 0; a < C.near.size(); ++a) {  // the near pairs carry the contacts
+    ContactList::Contact& c = C.contact[a];
+    const bool touches = c.touched_in == C.passes;
+    if (!touches) c.shear_m = Vec3(1e-4, -1e-4, 1e-4);
+    c.touched_in = touches ? last : last - 1 - std::uint32_t(a % 7);
   }
   C.passes = last;
   const std::int64_t builds = late.rebuilds;

@@ -161,7 +161,7 @@ Bed make_bed(int particles, const std::string& bed_path) {
     report(kSoftSteps + 10 * (q + 1));
   }
   stop_grains();
-  for (auto& sh : s.contacts.shear_m) sh.setZero();
+  for (auto& c : s.contacts.contact) c.shear_m.setZero();
   for (auto& sh : s.wall_pairs.shear) sh.setZero();
   s.step = 0;
   s.t_s = 0;
