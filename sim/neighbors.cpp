@@ -122,57 +122,62 @@ Grid make_grid(const Model& model, const State& s) {
 
 // The near pairs: the touching ones, and those whose gap at the build was under gap_m (every pair
 // when gap_m is infinite or the build's positions are not known). Each takes its contact from the
-// near pairs it replaces: a touching pair is near in both.
+// near pairs it replaces: a touching pair is near in both. Written into the lists kept for the
+// next choice (ContactList::near_next) while the last are read, by every thread at once: each
+// takes a contiguous range of grains, counts its near pairs, and writes them where the counts of
+// the ranges before it put them, so the list is the same whatever the thread count. Joined by one
+// thread, the lists took most of the neighbour stage at 300,000 grains (BENCHMARKS.md, session 22).
 void index_near_pairs(const Model& model, State& s, double gap_m) {
   ContactList& C = s.contacts;
   const std::size_t n = s.size();
   const bool all = std::isinf(gap_m) || s.x_at_build_m.size() != n;
   const ImageShifts shifts(model);
   C.near_gap_m = all ? std::numeric_limits<double>::infinity() : gap_m;
-  std::vector<std::int32_t> near_first(n + 1);
-  near_first[0] = 0;
-  // Each thread takes a contiguous range of grains, counting from 0; the parts are then joined in
-  // order, so the list is the same whatever the thread count.
+  auto is_near = [&](std::size_t p, std::int32_t k) {
+    const Index q = C.j[k];
+    const double reach = s.r_m[p] + s.r_m[q] + gap_m;
+    return all || C.touching(k) ||
+           shifts.separation(s.x_at_build_m[p], s.x_at_build_m[q], C.image[k]).squaredNorm() < reach * reach;
+  };
   Team& team = Team::current();
   const int threads = team.size();
-  struct Part {
-    std::vector<ContactList::Near> near;
-    std::vector<ContactList::Contact> contact;
-  };
-  std::vector<Part> parts(threads);
   auto first_grain = [n, threads](int thread) { return n * thread / threads; };  // of a thread's range
+  std::vector<std::int64_t> before(threads + 1, 0);  // near pairs in the ranges before each
+  thread_local std::vector<std::uint8_t> near_flag;  // whether each of a range's pairs is near
+  C.near_first.resize(n + 1);
+  C.near_first[0] = 0;
   team.run([&](int thread) {
-    Part& part = parts[thread];
-    for (std::size_t p = first_grain(thread), end = first_grain(thread + 1); p < end; ++p) {
+    const std::size_t p0 = first_grain(thread), p1 = first_grain(thread + 1);
+    near_flag.resize(std::size_t(C.first[p1] - C.first[p0]));
+    std::int32_t count = 0;
+    for (std::size_t p = p0; p < p1; ++p) {
+      for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) count += near_flag[k - C.first[p0]] = is_near(p, k);
+      C.near_first[p + 1] = count;  // within the range, for now
+    }
+    before[thread + 1] = count;
+  });
+  for (int thread = 0; thread < threads; ++thread) before[thread + 1] += before[thread];
+  C.near_next.resize(std::size_t(before[threads])), C.contact_next.resize(std::size_t(before[threads]));
+  team.run([&](int thread) {
+    const std::size_t p0 = first_grain(thread), p1 = first_grain(thread + 1);
+    std::int32_t a = std::int32_t(before[thread]);
+    for (std::size_t p = p0; p < p1; ++p) {
+      C.near_first[p + 1] += std::int32_t(before[thread]);
       for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
-        const Index q = C.j[k];
-        const double reach = s.r_m[p] + s.r_m[q] + gap_m;
-        const bool touching = C.touching(k);
-        if (all || touching ||
-            shifts.separation(s.x_at_build_m[p], s.x_at_build_m[q], C.image[k]).squaredNorm() < reach * reach) {
-          part.near.push_back({k, Index(p), q, C.image[k]});
-          part.contact.push_back(touching ? C.contact[C.near_of[k]] : ContactList::Contact{0, Vec3::Zero()});
+        if (!near_flag[k - C.first[p0]]) {
+          C.near_of[k] = -1;
+          continue;
         }
+        const bool touching = C.touching(k);  // from the lists being replaced: before near_of moves on
+        C.near_next[a] = {k, Index(p), C.j[k], C.image[k]};
+        C.contact_next[a] = touching ? C.contact[C.near_of[k]] : ContactList::Contact{0, Vec3::Zero()};
+        C.near_of[k] = a++;
       }
-      near_first[p + 1] = std::int32_t(part.near.size());
     }
   });
-  // Joined into lists of their own size: the lists they replace may hold every pair (see
-  // index_contact_lists), and would keep that room.
-  std::size_t total = 0;
-  for (const Part& part : parts) total += part.near.size();
-  std::vector<ContactList::Near> near;
-  std::vector<ContactList::Contact> contact;
-  near.reserve(total), contact.reserve(total);
-  for (int thread = 0; thread < threads; ++thread) {
-    const std::int32_t before = std::int32_t(near.size());
-    for (std::size_t p = first_grain(thread), end = first_grain(thread + 1); p < end; ++p) near_first[p + 1] += before;
-    near.insert(near.end(), parts[thread].near.begin(), parts[thread].near.end());
-    contact.insert(contact.end(), parts[thread].contact.begin(), parts[thread].contact.end());
-  }
-  C.near_first = std::move(near_first), C.near = std::move(near), C.contact = std::move(contact);
-  C.near_of.assign(C.pairs(), -1);
-  for (std::size_t a = 0; a < C.near.size(); ++a) C.near_of[C.near[a].pair] = std::int32_t(a);
+  C.near.swap(C.near_next), C.contact.swap(C.contact_next);
+  // The lists replaced may hold every pair (see index_contact_lists): not kept with that room.
+  if (C.near_next.capacity() > 2 * C.near.size()) C.near_next = {}, C.contact_next = {};
 }
 
 // The near pairs' bound holds with room for rounding (positions are known to about 1e-15 m).

@@ -65,6 +65,8 @@ struct ContactList {
   };
   std::vector<Contact> contact;              // per near pair
   std::vector<std::int32_t> near_of;         // per pair: its place in near, or -1 (not near, so apart)
+  std::vector<Near> near_next;               // room for the next choice of near pairs (sim/neighbors.cpp)
+  std::vector<Contact> contact_next;
   std::uint32_t passes = 1;
   double near_gap_m = 0;  // near: the pairs whose gap at the build was under this, and the touching ones
 

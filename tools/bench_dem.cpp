@@ -177,6 +177,7 @@ struct EngineRun {
   std::uint64_t hash;  // of the final state: an optimisation that changes no physics keeps it
   // Grain pairs per grain at the end: in the list, tested (the near ones), in contact.
   double candidates_per_grain, near_per_grain, touching_per_grain;
+  double bytes_per_grain;  // the state's memory at the end, as it runs
 };
 
 EngineRun time_engine(const Bed& bed, int steps) {
@@ -189,7 +190,8 @@ EngineRun time_engine(const Bed& bed, int steps) {
   std::size_t touching = 0;
   for (std::size_t k = 0; k < C.pairs(); ++k) touching += C.touching(k);
   const double n = double(s.size());
-  return {seconds, T, state_hash(s), double(C.pairs()) / n, double(C.near.size()) / n, double(touching) / n};
+  return {seconds, T, state_hash(s), double(C.pairs()) / n, double(C.near.size()) / n, double(touching) / n,
+          double(state_bytes(s)) / n};
 }
 
 std::string fill_template(std::string text, const std::vector<std::pair<std::string, std::string>>& values) {
@@ -280,7 +282,7 @@ int bench_dem(const BenchDemOptions& opt) {
   }
   fs::remove_all(dir);
   const double engine = median(ours), lig = opt.liggghts ? median(theirs) : 0.0;
-  const double bytes = double(state_bytes(bed.state)) / double(bed.state.size());
+  const double bytes = last.bytes_per_grain;
   const double tot = stages.total_s();
   if (opt.json) {
     std::printf(
@@ -298,7 +300,7 @@ int bench_dem(const BenchDemOptions& opt) {
     std::printf("  flume-twin  %8.2f M particle-steps/s\n", engine * 1e-6);
     if (opt.liggghts)
       std::printf("  LIGGGHTS    %8.2f M particle-steps/s\n  ratio       %8.2f\n", lig * 1e-6, engine / lig);
-    std::printf("  memory      %8.0f bytes per particle (engine state)\n", bytes);
+    std::printf("  memory      %8.0f bytes per particle (engine state, after the timed steps)\n", bytes);
     std::printf("  pairs       %8.2f candidates, %.2f near (tested) and %.2f in contact per grain (at the end)\n",
                 last.candidates_per_grain, last.near_per_grain, last.touching_per_grain);
     std::printf("  final state %016llx (hash: any thread count gives it; a change of physics changes it)\n",

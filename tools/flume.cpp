@@ -170,8 +170,7 @@ int main(int argc, char** argv) {
   bdem->add_flag("--json", bopt.json, "print one JSON object");
   bdem->add_option("--bed", bopt.bed_path,
                    "a settled bed (checkpoint file): read when it exists (it must hold as many\n"
-                   "grains), else settled and saved there. A large bed takes minutes to settle; a\n"
-                   "bed read holds its arrays at their exact sizes, so the memory printed is less");
+                   "grains), else settled and saved there. A large bed takes minutes to settle");
   BenchRenderOptions bropt;
   CLI::App* brender = bench->add_subcommand("render", "Render frames of the synthetic side camera (640 x 480, blur and noise) of a\n"
                                                       "dense flowing layer of 5 mm grains in the 5 m flume, on one thread.");
