@@ -143,15 +143,15 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   const int threads = team.size();
   auto first_grain = [n, threads](int thread) { return n * thread / threads; };  // of a thread's range
   std::vector<std::int64_t> before(threads + 1, 0);  // near pairs in the ranges before each
-  thread_local std::vector<std::uint8_t> near_flag;  // whether each of a range's pairs is near
+  std::vector<std::vector<std::uint8_t>> near_flag(threads);  // whether each of a range's pairs is near
   C.near_first.resize(n + 1);
   C.near_first[0] = 0;
   team.run([&](int thread) {
     const std::size_t p0 = first_grain(thread), p1 = first_grain(thread + 1);
-    near_flag.resize(std::size_t(C.first[p1] - C.first[p0]));
+    near_flag[thread].resize(std::size_t(C.first[p1] - C.first[p0]));
     std::int32_t count = 0;
     for (std::size_t p = p0; p < p1; ++p) {
-      for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) count += near_flag[k - C.first[p0]] = is_near(p, k);
+      for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) count += near_flag[thread][k - C.first[p0]] = is_near(p, k);
       C.near_first[p + 1] = count;  // within the range, for now
     }
     before[thread + 1] = count;
@@ -164,7 +164,7 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
     for (std::size_t p = p0; p < p1; ++p) {
       C.near_first[p + 1] += std::int32_t(before[thread]);
       for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
-        if (!near_flag[k - C.first[p0]]) {
+        if (!near_flag[thread][k - C.first[p0]]) {
           C.near_of[k] = -1;
           continue;
         }

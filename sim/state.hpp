@@ -118,7 +118,7 @@ struct WallLoads {
 struct ThreadSplit {
   std::vector<double> start_fraction;
   // Where thread `thread` of `threads` begins, of n grains: as the fractions say, or evenly while
-  // they are for another thread count (the first pass, or a region given fewer threads).
+  // they are for another thread count (the first pass, or a team of another size).
   std::int64_t begin(std::int64_t n, int thread, int threads) const {
     if (start_fraction.size() != std::size_t(threads) + 1) return n * thread / threads;
     return std::llround(double(n) * start_fraction[thread]);

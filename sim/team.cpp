@@ -23,10 +23,23 @@ void wait_while(const std::atomic<T>& flag, T old, int rounds) {
 // (instruments, output) takes longer.
 constexpr int kSpinRounds = 4096;
 
+// Whether this thread is running a team's job: a team asked for within one has one thread.
+thread_local bool in_job = false;
+
+struct InJob {  // marks the caller's thread for the job's length (a job may run a team of one)
+  const bool outer = in_job;
+  InJob() { in_job = true; }
+  ~InJob() { in_job = outer; }
+};
+
 }  // namespace
 
 Team& Team::current() {
-  const int wanted = omp_in_parallel() ? 1 : omp_get_max_threads();
+  if (in_job || omp_in_parallel()) {
+    thread_local Team alone(1);
+    return alone;
+  }
+  const int wanted = omp_get_max_threads();
   thread_local std::unique_ptr<Team> team;
   if (!team || team->size() != wanted) {
     team.reset();  // its workers are joined before others start
@@ -37,10 +50,20 @@ Team& Team::current() {
 
 Team::Team(int threads)
     : threads_(threads < 1 ? 1 : threads),
-      // More threads than cores: a spinning thread would hold a core that the one it waits for needs.
-      spin_rounds_(unsigned(threads_) > std::thread::hardware_concurrency() ? 0 : kSpinRounds) {
-  workers_.reserve(threads_ - 1);
-  for (int thread = 1; thread < threads_; ++thread) workers_.emplace_back([this, thread] { work(thread); });
+      // More threads than processors (as the CPU mask allows): a spinning thread would hold a core
+      // that the one it waits for needs.
+      spin_rounds_(threads_ > omp_get_num_procs() ? 0 : kSpinRounds) {
+  if (threads_ == 1) return;
+  workers_.resize(threads_ - 1);
+  auto start = [this](int thread) { workers_[thread - 1] = std::thread([this, thread] { work(thread); }); };
+  // Started by OpenMP's threads, each worker by the thread of its number, whose CPU mask it takes.
+#pragma omp parallel num_threads(threads_)
+  {
+    const int thread = omp_get_thread_num();
+    if (thread > 0 && thread < threads_) start(thread);
+  }
+  for (int thread = 1; thread < threads_; ++thread)  // OpenMP gave fewer threads: the rest from here
+    if (!workers_[thread - 1].joinable()) start(thread);
 }
 
 Team::~Team() {
@@ -50,7 +73,8 @@ Team::~Team() {
   for (std::thread& w : workers_) w.join();
 }
 
-void Team::dispatch(void (*job)(void*, int), void* context) {
+void Team::dispatch(void (*job)(void*, int) noexcept, void* context) {
+  const InJob inside;
   if (threads_ == 1) return job(context, 0);
   job_ = job, context_ = context;
   running_.store(threads_ - 1, std::memory_order_relaxed);
@@ -61,6 +85,7 @@ void Team::dispatch(void (*job)(void*, int), void* context) {
 }
 
 void Team::work(int thread) {
+  in_job = true;  // a worker runs nothing but jobs
   for (std::uint32_t seen = 0;;) {
     wait_while(jobs_, seen, spin_rounds_);
     seen = jobs_.load(std::memory_order_acquire);

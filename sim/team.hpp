@@ -10,9 +10,10 @@
 // program.
 //
 // How many threads: as OpenMP's settings say (OMP_NUM_THREADS, omp_set_num_threads, so `-t`),
-// as for the rest of the program; one within an OpenMP parallel region, as a nested region
-// would have. Each calling thread has its own team, so runs made side by side on several threads
-// do not share one.
+// as for the rest of the program; one within an OpenMP parallel region (OpenMP's default nests
+// none) or within a team's job. Each calling thread has its own team, so runs made side by side
+// on several threads do not share one. Each worker is started by the OpenMP thread of its number,
+// so it runs where OMP_PROC_BIND and OMP_PLACES would have put that thread.
 #include <atomic>
 #include <cstdint>
 #include <thread>
@@ -35,11 +36,13 @@ class Team {
   int size() const { return threads_; }
 
   // Runs job(thread) on each thread of the team, 0 (the caller) to size() - 1, and returns when
-  // every one has returned. What each thread wrote is then visible to the caller.
+  // every one has returned. What each thread wrote is then visible to the caller. A job that
+  // throws ends the program, on any thread, as it would leaving an OpenMP region: the others may
+  // wait at a barrier for it, or read what its frame held.
   template <class Job>
   void run(Job&& job) {
     using J = std::remove_reference_t<Job>;
-    dispatch([](void* j, int thread) { (*static_cast<J*>(j))(thread); }, &job);
+    dispatch([](void* j, int thread) noexcept { (*static_cast<J*>(j))(thread); }, &job);
   }
 
   // Within run: each thread waits here until every thread has come; what each wrote before is
@@ -47,12 +50,12 @@ class Team {
   void barrier();
 
  private:
-  void dispatch(void (*job)(void*, int), void* context);
+  void dispatch(void (*job)(void*, int) noexcept, void* context);
   void work(int thread);
 
   const int threads_;
-  const int spin_rounds_;  // how long a thread spins before it sleeps (none when oversubscribed)
-  void (*job_)(void*, int) = nullptr;
+  const int spin_rounds_;  // how long a thread spins before it sleeps (none with more threads than processors)
+  void (*job_)(void*, int) noexcept = nullptr;
   void* context_ = nullptr;
   bool quit_ = false;
   // Each on its own cache line: the threads spin on them.

@@ -15,6 +15,9 @@ flume_test(test_energy test_energy.cpp)
 flume_test(test_walls test_walls.cpp)
 flume_test(test_run test_run.cpp)
 flume_test(test_team test_team.cpp)
+# The same with OpenMP's threads bound, one to each CPU: the team's workers must be bound as they are.
+add_test(NAME test_team_bound COMMAND test_team "each worker runs where OpenMP puts the thread of its number")
+set_tests_properties(test_team_bound PROPERTIES ENVIRONMENT "OMP_PROC_BIND=true;OMP_PLACES=threads")
 include(scene_tests.cmake)
 
 # The EX set-up against the independent LIGGGHTS runs EX and EX2 of ../shared/lab-examples:

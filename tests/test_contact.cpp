@@ -157,7 +157,8 @@ Heap settling_heap() {
 }
 }  // namespace
 
-// A pair is kept under its i and indexed under its j. Within one thread's range of grains it is
+// A pair is kept under its i, and found by its j's thread in the near pairs of earlier grains.
+// Within one thread's range of grains it is
 // evaluated once, by its i, which adds j's share to j's sum; across two ranges each grain
 // evaluates it for itself (sim/step.cpp). Both must give the same bits, so that the run does not
 // depend on the thread count or on where the ranges meet (the pass moves that point towards equal

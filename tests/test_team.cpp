@@ -3,6 +3,7 @@
 // follows OpenMP's thread count.
 #include <catch2/catch.hpp>
 #include <omp.h>
+#include <sched.h>
 
 #include <atomic>
 #include <chrono>
@@ -72,4 +73,36 @@ TEST_CASE("the team of the calling thread has as many threads as OpenMP is set t
   nested_larger += Team::current().size() != 1;
   CHECK(nested_larger == 0);
   omp_set_num_threads(before);
+}
+
+TEST_CASE("within a team's job, a team has one thread", "[team]") {
+  Team team(2);
+  std::vector<int> inner(2, 0), inner_runs(2, 0);
+  team.run([&](int thread) {
+    Team& nested = Team::current();
+    inner[thread] = nested.size();
+    nested.run([&](int) { ++inner_runs[thread]; });
+  });
+  for (int t = 0; t < 2; ++t) CHECK(inner[t] == 1);
+  for (int t = 0; t < 2; ++t) CHECK(inner_runs[t] == 1);
+}
+
+// Run also with OMP_PROC_BIND=true and OMP_PLACES=threads (tests/CMakeLists.txt), where OpenMP
+// binds its thread t to CPU t: a worker started by the caller would take the caller's CPU instead.
+TEST_CASE("each worker runs where OpenMP puts the thread of its number", "[team]") {
+  constexpr int kThreads = 2;
+  std::vector<cpu_set_t> openmp(kThreads), team(kThreads);
+  int got = 0;
+#pragma omp parallel num_threads(kThreads)
+  {
+    sched_getaffinity(0, sizeof(cpu_set_t), &openmp[omp_get_thread_num()]);
+#pragma omp single
+    got = omp_get_num_threads();
+  }
+  REQUIRE(got == kThreads);
+  Team(kThreads).run([&](int thread) { sched_getaffinity(0, sizeof(cpu_set_t), &team[thread]); });
+  for (int t = 0; t < kThreads; ++t) {
+    INFO("thread " << t << ": OpenMP's on " << CPU_COUNT(&openmp[t]) << " CPUs, the team's on " << CPU_COUNT(&team[t]));
+    CHECK(CPU_EQUAL(&openmp[t], &team[t]));
+  }
 }
