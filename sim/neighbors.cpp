@@ -133,25 +133,29 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   const bool all = std::isinf(gap_m) || s.x_at_build_m.size() != n;
   const ImageShifts shifts(model);
   C.near_gap_m = all ? std::numeric_limits<double>::infinity() : gap_m;
-  auto is_near = [&](std::size_t p, std::int32_t k) {
+  // What pair k of grain p is now: kApart (not near), kNear, or kTouching (near, with a contact).
+  enum : std::uint8_t { kApart, kNear, kTouching };
+  auto kind = [&](std::size_t p, std::int32_t k) -> std::uint8_t {
+    if (C.touching(k)) return kTouching;
     const Index q = C.j[k];
     const double reach = s.r_m[p] + s.r_m[q] + gap_m;
-    return all || C.touching(k) ||
-           shifts.separation(s.x_at_build_m[p], s.x_at_build_m[q], C.image[k]).squaredNorm() < reach * reach;
+    return all || shifts.separation(s.x_at_build_m[p], s.x_at_build_m[q], C.image[k]).squaredNorm() < reach * reach
+               ? kNear
+               : kApart;
   };
   Team& team = Team::current();
   const int threads = team.size();
   auto first_grain = [n, threads](int thread) { return n * thread / threads; };  // of a thread's range
   std::vector<std::int64_t> before(threads + 1, 0);  // near pairs in the ranges before each
-  std::vector<std::vector<std::uint8_t>> near_flag(threads);  // whether each of a range's pairs is near
+  std::vector<std::vector<std::uint8_t>> kinds(threads);  // of each of a range's pairs
   C.near_first.resize(n + 1);
   C.near_first[0] = 0;
   team.run([&](int thread) {
     const std::size_t p0 = first_grain(thread), p1 = first_grain(thread + 1);
-    near_flag[thread].resize(std::size_t(C.first[p1] - C.first[p0]));
+    std::uint8_t* of = (kinds[thread].resize(std::size_t(C.first[p1] - C.first[p0])), kinds[thread].data() - C.first[p0]);
     std::int32_t count = 0;
     for (std::size_t p = p0; p < p1; ++p) {
-      for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) count += near_flag[thread][k - C.first[p0]] = is_near(p, k);
+      for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) count += (of[k] = kind(p, k)) != kApart;
       C.near_first[p + 1] = count;  // within the range, for now
     }
     before[thread + 1] = count;
@@ -160,24 +164,23 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   C.near_next.resize(std::size_t(before[threads])), C.contact_next.resize(std::size_t(before[threads]));
   team.run([&](int thread) {
     const std::size_t p0 = first_grain(thread), p1 = first_grain(thread + 1);
+    const std::uint8_t* of = kinds[thread].data() - C.first[p0];
     std::int32_t a = std::int32_t(before[thread]);
     for (std::size_t p = p0; p < p1; ++p) {
       C.near_first[p + 1] += std::int32_t(before[thread]);
       for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
-        if (!near_flag[thread][k - C.first[p0]]) {
+        if (of[k] == kApart) {
           C.near_of[k] = -1;
           continue;
         }
-        const bool touching = C.touching(k);  // from the lists being replaced: before near_of moves on
         C.near_next[a] = {k, Index(p), C.j[k], C.image[k]};
-        C.contact_next[a] = touching ? C.contact[C.near_of[k]] : ContactList::Contact{0, Vec3::Zero()};
+        // from the lists being replaced, before near_of moves on
+        C.contact_next[a] = of[k] == kTouching ? C.contact[C.near_of[k]] : ContactList::Contact{0, Vec3::Zero()};
         C.near_of[k] = a++;
       }
     }
   });
   C.near.swap(C.near_next), C.contact.swap(C.contact_next);
-  // The lists replaced may hold every pair (see index_contact_lists): not kept with that room.
-  if (C.near_next.capacity() > 2 * C.near.size()) C.near_next = {}, C.contact_next = {};
 }
 
 // The near pairs' bound holds with room for rounding (positions are known to about 1e-15 m).
@@ -194,10 +197,17 @@ bool near_pairs_hold(const Model& model, const State& s, double moved_m) {
 
 void update_near_pairs(const Model& model, State& s, double moved_m) {
   if (near_pairs_hold(model, s, moved_m)) return;
-  // Twice the gap the grains need now, on a ladder of halved skins: a handful of widenings
-  // between two builds, each costing about what the tests of one pass do.
+  // Twice the gap the grains need, on a ladder of halved skins: a handful of widenings between
+  // two builds, each costing about what the tests of one pass do. The need is that of the grains
+  // as far as they may be kAheadPasses passes on, at the last pass's fastest drift: in a flow,
+  // where a step moves the grains a good part of the smallest gaps, a gap for where they are now
+  // is soon outgrown, and each widening chooses the near pairs again (the EX scene ran 1.08x
+  // faster for this; BENCHMARKS.md, session 22). In a bed at rest the drift is far below the
+  // smallest gap, and the choice is as it was.
   double gap_m = std::max(model.skin_m / 1024, 4 * kNearRounding_m);
-  while (gap_m < model.skin_m && gap_m < 4.0 * moved_m + kNearRounding_m) gap_m *= 2;
+  constexpr double kAheadPasses = 16;
+  const double ahead_m = moved_m + kAheadPasses * s.drift_m;
+  while (gap_m < model.skin_m && gap_m < 4.0 * ahead_m + kNearRounding_m) gap_m *= 2;
   const bool narrower = model.near_pairs_only && gap_m < model.skin_m;
   index_near_pairs(model, s, narrower ? gap_m : std::numeric_limits<double>::infinity());
 }
@@ -222,18 +232,19 @@ void index_contact_lists(State& s, const PairRecords& P) {
   // checkpoint give them grouped already, so the order is theirs).
   const std::size_t pairs = P.size();
   C.j.resize(pairs), C.image.resize(pairs);
-  // Until update_near_pairs chooses the near pairs, every pair is near, in pair order, with the
-  // contact it was given.
-  C.near.resize(pairs), C.contact.resize(pairs), C.near_of.resize(pairs);
+  // Until update_near_pairs chooses the near pairs, those given a spring (touching) stand for
+  // them, with their contacts, as the pairs the choice takes the contacts from.
+  C.near.clear(), C.contact.clear(), C.near_of.assign(pairs, -1);
   C.passes = 1;
   std::vector<std::int32_t> fill(C.first.begin(), C.first.end() - 1);
   for (std::size_t k = 0; k < pairs; ++k) {
     const std::int32_t a = fill[P.i[k]]++;
     C.j[a] = P.j[k];
     C.image[a] = ContactList::image_flags(P.image_x[k], P.image_y[k]);
-    C.near[a] = {a, P.i[k], C.j[a], C.image[a]};
-    C.contact[a] = {P.shear[k].isZero(0.0) ? 0 : C.passes, P.shear[k]};
-    C.near_of[a] = a;
+    if (P.shear[k].isZero(0.0)) continue;
+    C.near_of[a] = std::int32_t(C.near.size());
+    C.near.push_back({a, P.i[k], C.j[a], C.image[a]});
+    C.contact.push_back({C.passes, P.shear[k]});
   }
   C.local_reach = 0, C.wrapped_until = 0;
   for (std::size_t p = 0; p < n; ++p)
@@ -259,12 +270,15 @@ PairRecords grain_pairs(const State& s) {
   P.j = C.j;
   P.i.reserve(C.pairs());
   for (std::size_t p = 0; p + 1 < C.first.size(); ++p) P.i.insert(P.i.end(), C.first[p + 1] - C.first[p], Index(p));
-  P.image_x.reserve(C.pairs()), P.image_y.reserve(C.pairs()), P.shear.reserve(C.pairs());
+  P.image_x.reserve(C.pairs()), P.image_y.reserve(C.pairs());
   for (std::size_t k = 0; k < C.pairs(); ++k) {
     P.image_x.push_back(std::int8_t(ContactList::image_x(C.image[k])));
     P.image_y.push_back(std::int8_t(ContactList::image_y(C.image[k])));
-    P.shear.push_back(C.spring_m(k));
   }
+  // The springs of the touching pairs, which are near; the others have none (spring_m).
+  P.shear.assign(C.pairs(), Vec3::Zero());
+  for (std::size_t a = 0; a < C.near.size(); ++a)
+    if (C.contact[a].touched_in == C.passes) P.shear[C.near[a].pair] = C.contact[a].shear_m;
   return P;
 }
 

@@ -139,6 +139,9 @@ struct State {
   // lists were built (inf: unknown). The next step starts from them.
   std::vector<Vec3> v_half_m_s, w_half_rad_s, x_next_m;
   double next_moved_bound_m = 0;
+  // The farthest drift of the last pass: how wide the next near pairs are chosen (update_near_pairs).
+  // Not saved: it chooses which pairs the pass tests, never what it computes.
+  double drift_m = 0;
   // The half-step velocities the last pass started from (t - dt/2; t itself after initialize();
   // with the block's velocity added at the release, which the pass gave the next half step).
   // The next pass writes its own over them, once it has read the others (one pair of arrays in,

@@ -602,7 +602,8 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   // (under 1e-15 m for a position within 8 m; this allows for a km). So the pass bounds the
   // distance from the build without reading where the lists were built: a stream less per grain.
   constexpr double kDriftRounding_m = 1e-12;
-  s.next_moved_bound_m = moved_m + model.dt_s * std::sqrt(speed2) + kDriftRounding_m;
+  s.drift_m = model.dt_s * std::sqrt(speed2);
+  s.next_moved_bound_m = moved_m + s.drift_m + kDriftRounding_m;
   rebalance(s.split, n, busy_s);
 }
 
