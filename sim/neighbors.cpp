@@ -126,7 +126,8 @@ Grid make_grid(const Model& model, const State& s) {
 // next choice (ContactList::near_next) while the last are read, by every thread at once: each
 // takes a contiguous range of grains, counts its near pairs, and writes them where the counts of
 // the ranges before it put them, so the list is the same whatever the thread count. Joined by one
-// thread, the lists took most of the neighbour stage at 300,000 grains (BENCHMARKS.md, session 22).
+// thread, the lists made the neighbour stage 1.6x as long at 300,000 grains (BENCHMARKS.md,
+// session 22).
 void index_near_pairs(const Model& model, State& s, double gap_m) {
   ContactList& C = s.contacts;
   const std::size_t n = s.size();
@@ -152,10 +153,12 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   C.near_first[0] = 0;
   team.run([&](int thread) {
     const std::size_t p0 = first_grain(thread), p1 = first_grain(thread + 1);
-    std::uint8_t* of = (kinds[thread].resize(std::size_t(C.first[p1] - C.first[p0])), kinds[thread].data() - C.first[p0]);
+    std::vector<std::uint8_t>& of = kinds[thread];  // by k - k0
+    const std::int32_t k0 = C.first[p0];
+    of.resize(std::size_t(C.first[p1] - k0));
     std::int32_t count = 0;
     for (std::size_t p = p0; p < p1; ++p) {
-      for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) count += (of[k] = kind(p, k)) != kApart;
+      for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) count += (of[k - k0] = kind(p, k)) != kApart;
       C.near_first[p + 1] = count;  // within the range, for now
     }
     before[thread + 1] = count;
@@ -164,18 +167,19 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   C.near_next.resize(std::size_t(before[threads])), C.contact_next.resize(std::size_t(before[threads]));
   team.run([&](int thread) {
     const std::size_t p0 = first_grain(thread), p1 = first_grain(thread + 1);
-    const std::uint8_t* of = kinds[thread].data() - C.first[p0];
+    const std::vector<std::uint8_t>& of = kinds[thread];
+    const std::int32_t k0 = C.first[p0];
     std::int32_t a = std::int32_t(before[thread]);
     for (std::size_t p = p0; p < p1; ++p) {
       C.near_first[p + 1] += std::int32_t(before[thread]);
       for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
-        if (of[k] == kApart) {
+        if (of[k - k0] == kApart) {
           C.near_of[k] = -1;
           continue;
         }
         C.near_next[a] = {k, Index(p), C.j[k], C.image[k]};
         // from the lists being replaced, before near_of moves on
-        C.contact_next[a] = of[k] == kTouching ? C.contact[C.near_of[k]] : ContactList::Contact{0, Vec3::Zero()};
+        C.contact_next[a] = of[k - k0] == kTouching ? C.contact[C.near_of[k]] : ContactList::Contact{0, Vec3::Zero()};
         C.near_of[k] = a++;
       }
     }
