@@ -10,6 +10,9 @@
 namespace flume {
 namespace {
 
+// Where thread `thread` of `threads` begins, when n grains are shared evenly in contiguous ranges.
+std::size_t first_of_range(std::size_t n, int thread, int threads) { return n * std::size_t(thread) / std::size_t(threads); }
+
 double max_wall_travel(const Model& model, double t0, double t1) {
   double travel = 0;
   for (const auto& w : model.walls) travel = std::max(travel, (w.offset_m(t1) - w.offset_m(t0)).norm());
@@ -146,7 +149,7 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   };
   Team& team = Team::current();
   const int threads = team.size();
-  auto first_grain = [n, threads](int thread) { return n * thread / threads; };  // of a thread's range
+  auto first_grain = [&](int thread) { return first_of_range(n, thread, threads); };
   std::vector<std::int64_t> before(threads + 1, 0);  // near pairs in the ranges before each
   std::vector<std::vector<std::uint8_t>> kinds(threads);  // of each of a range's pairs
   C.near_first.resize(n + 1);
@@ -282,7 +285,7 @@ PairRecords grain_pairs(const State& s) {
   // The springs of the touching pairs, which are near; the others have none (spring_m).
   P.shear.assign(C.pairs(), Vec3::Zero());
   for (std::size_t a = 0; a < C.near.size(); ++a)
-    if (C.contact[a].touched_in == C.passes) P.shear[C.near[a].pair] = C.contact[a].shear_m;
+    if (C.near_touching(a)) P.shear[C.near[a].pair] = C.contact[a].shear_m;
   return P;
 }
 
@@ -373,7 +376,8 @@ void rebuild_neighbors(const Model& model, State& s) {
   std::vector<PairRecords> parts(team.size());
   team.run([&](int thread) {
     PairRecords& part = parts[thread];
-    for (std::size_t pi = n * thread / team.size(), end = n * (thread + 1) / team.size(); pi < end; ++pi) {
+    for (std::size_t pi = first_of_range(n, thread, team.size()), end = first_of_range(n, thread + 1, team.size());
+         pi < end; ++pi) {
       const Index i = Index(pi);
       const Vec3& xi = s.x_m[i];
       const int c[3] = {g.cell_of(xi, 0), g.cell_of(xi, 1), g.cell_of(xi, 2)};

@@ -71,13 +71,14 @@ struct ContactList {
   double near_gap_m = 0;  // near: the pairs whose gap at the build was under this, and the touching ones
 
   std::size_t pairs() const { return j.size(); }
-  bool touching(std::size_t k) const {  // at the last pass
+  bool near_touching(std::size_t a) const { return contact[a].touched_in == passes; }  // near pair a, at the last pass
+  bool touching(std::size_t k) const {  // pair k, at the last pass
     const std::int32_t a = near_of[k];
-    return a >= 0 && contact[a].touched_in == passes;
+    return a >= 0 && near_touching(std::size_t(a));
   }
   Vec3 spring_m(std::size_t k) const {  // zero while apart
     const std::int32_t a = near_of[k];
-    return a < 0 ? Vec3::Zero() : spring_of(contact[a].shear_m, contact[a].touched_in == passes);
+    return a < 0 ? Vec3::Zero() : spring_of(contact[a].shear_m, near_touching(std::size_t(a)));
   }
   // A pair's spring from its record: the record's while touching, else none (+0.0). Masked, not
   // branched on: in a bed whose contacts open and close, the pass finds a touching pair new often

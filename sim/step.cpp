@@ -292,14 +292,16 @@ struct Pass {
     for (int l = 0; l < N; ++l) force_sum[p[l]] += force[l], torque_sum[p[l]] += torque[l];
   }
 
-  // Near pair a (i's partner q) touches at this pass, with this spring as i left it.
+  // Near pair a (i's partner q) touches at this pass, with this spring as i left it: recorded now,
+  // or, when q's thread may still read the record, after the threads meet (cross).
   void keep_spring(std::int32_t a, Index q, std::int64_t end, const Vec3& spring, std::vector<CrossWrite>& cross) const {
     if (for_both(q, end)) {
-      contact[a] = {last_pass + 1, spring};
+      record(a, spring);
     } else {
       cross.push_back({a, spring});
     }
   }
+  void record(std::int32_t a, const Vec3& spring) const { contact[a] = {last_pass + 1, spring}; }
 
   // The share of the touching pair of grains p and q, as p evaluated it, added to p's sum, and to
   // q's when q is in this range (end). In pair order, so that each sum takes its terms in the
@@ -591,7 +593,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     busy_s[thread] = omp_get_wtime() - start_s;
     team.barrier();
     // Every j has read the records it needed: the pairs across ranges take their new state.
-    for (const Pass::CrossWrite& w : cross) pass.contact[w.near] = {pass.last_pass + 1, w.shear_m};
+    for (const Pass::CrossWrite& w : cross) pass.record(w.near, w.shear_m);
   });
   const double speed2 = *std::max_element(speed2_of.begin(), speed2_of.end());  // of the fastest drift
   ++C.passes;
