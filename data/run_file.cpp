@@ -96,6 +96,10 @@ void RunWriter::finish(const RunSeries& series, const InstrumentSet& instruments
   root.attr("dem_wall_s", info.dem_wall_s);
   root.attr("dem_released_wall_s", info.dem_released_wall_s);
   root.attr("instruments_wall_s", info.instruments_wall_s);
+  root.attr("dem_neighbors_wall_s", info.stages.neighbors_s);
+  root.attr("dem_pass_wall_s", info.stages.contacts_s);
+  root.attr("dem_loads_wall_s", info.stages.loads_s);
+  root.attr("rebuilds", info.rebuilds);
   root.attr("threads", std::int64_t(info.threads));
   file_.close();
   std::error_code ec;

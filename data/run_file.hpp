@@ -11,6 +11,7 @@
 #include "sensors/recorder.hpp"
 #include "sim/model.hpp"
 #include "sim/state.hpp"
+#include "sim/step.hpp"
 
 namespace flume {
 
@@ -34,6 +35,8 @@ struct RunInfo {
   double dem_wall_s = 0;           // in step() (this session, when resumed)
   double dem_released_wall_s = 0;  // of which from the release on, while the instruments work
   double instruments_wall_s = 0;   // sampling the instruments, rendering and writing frames and videos
+  StageTimes stages;               // where dem_wall_s went
+  std::int64_t rebuilds = 0;       // neighbour-list builds since the run began (resumes included)
 };
 
 class RunWriter {

@@ -320,13 +320,14 @@ void rebuild_neighbors(const Model& model, State& s) {
   for (GrainId id : s.id) max_id = std::max(max_id, id);
   HistoryIndex pair_hist, wall_hist;
   {
-    const PairRecords L = grain_pairs(s);
-    pair_hist.build(max_id, L.size(), [&](std::size_t k, std::uint32_t& owner, std::uint32_t& other, Vec3& sh) {
-      if (L.shear[k].isZero(0.0)) return false;
-      GrainId a = s.id[L.i[k]], b = s.id[L.j[k]];
-      owner = std::min(a, b);
-      other = std::max(a, b);
-      sh = (a < b) ? L.shear[k] : Vec3(-L.shear[k]);
+    // The touching pairs are near: their springs are read there, not from a copy of every pair.
+    const ContactList& C = s.contacts;
+    pair_hist.build(max_id, C.near.size(), [&](std::size_t a, std::uint32_t& owner, std::uint32_t& other, Vec3& sh) {
+      if (!C.near_touching(a) || C.contact[a].shear_m.isZero(0.0)) return false;
+      const GrainId ia = s.id[C.near[a].i], ib = s.id[C.near[a].j];
+      owner = std::min(ia, ib);
+      other = std::max(ia, ib);
+      sh = (ia < ib) ? C.contact[a].shear_m : Vec3(-C.contact[a].shear_m);
       return true;
     });
     const WallPairList& W = s.wall_pairs;
@@ -381,36 +382,40 @@ void rebuild_neighbors(const Model& model, State& s) {
       const Index i = Index(pi);
       const Vec3& xi = s.x_m[i];
       const int c[3] = {g.cell_of(xi, 0), g.cell_of(xi, 1), g.cell_of(xi, 2)};
+      // The cells of one x and y are contiguous along z (Grid::index) and z is never periodic,
+      // so the three cells at each of the 9 columns are one run of grains.
+      const std::int64_t z0 = std::max(c[2] - 1, 0), z1 = std::min(c[2] + 1, g.n[2] - 1);
       for (int dx = -1; dx <= 1; ++dx)
-        for (int dy = -1; dy <= 1; ++dy)
-          for (int dz = -1; dz <= 1; ++dz) {
-            int cc[3] = {c[0] + dx, c[1] + dy, c[2] + dz};
-            int img[3] = {0, 0, 0};
-            bool skip = false;
-            for (int a = 0; a < 3; ++a) {
-              if (cc[a] < 0 || cc[a] >= g.n[a]) {
-                if (!g.wrap[a]) { skip = true; break; }
-                img[a] = cc[a] < 0 ? -1 : 1;
-                cc[a] -= img[a] * g.n[a];
-              }
-            }
-            if (skip) continue;
-            const Vec3 shift(img[0] * g.len[0], img[1] * g.len[1], 0.0);
-            const std::int64_t cell = g.index(cc[0], cc[1], cc[2]);
-            // The grains are sorted by cell: a cell's partners after i are its grains from i + 1 on.
-            for (std::int32_t jj = std::max(cell_start[cell], std::int32_t(i) + 1); jj < cell_start[cell + 1]; ++jj) {
-              const double reach = s.r_m[i] + s.r_m[jj] + skin;
-              if ((xi - (s.x_m[jj] + shift)).squaredNorm() >= reach * reach) continue;
-              Vec3 sh = Vec3::Zero();
-              const GrainId a = s.id[i], b = s.id[jj];
-              if (pair_hist.find(std::min(a, b), std::max(a, b), sh) && a > b) sh = -sh;
-              part.i.push_back(i);
-              part.j.push_back(Index(jj));
-              part.image_x.push_back(std::int8_t(img[0]));
-              part.image_y.push_back(std::int8_t(img[1]));
-              part.shear.push_back(sh);
+        for (int dy = -1; dy <= 1; ++dy) {
+          int cc[2] = {c[0] + dx, c[1] + dy};
+          int img[2] = {0, 0};
+          bool skip = false;
+          for (int a = 0; a < 2; ++a) {
+            if (cc[a] < 0 || cc[a] >= g.n[a]) {
+              if (!g.wrap[a]) { skip = true; break; }
+              img[a] = cc[a] < 0 ? -1 : 1;
+              cc[a] -= img[a] * g.n[a];
             }
           }
+          if (skip) continue;
+          const Vec3 shift(img[0] * g.len[0], img[1] * g.len[1], 0.0);
+          const std::int64_t column = g.index(cc[0], cc[1], 0);
+          // The grains are sorted by cell: a column's partners after i are its grains from i + 1 on.
+          for (std::int32_t jj = std::max(cell_start[column + z0], std::int32_t(i) + 1),
+                            end = cell_start[column + z1 + 1];
+               jj < end; ++jj) {
+            const double reach = s.r_m[i] + s.r_m[jj] + skin;
+            if ((xi - (s.x_m[jj] + shift)).squaredNorm() >= reach * reach) continue;
+            Vec3 sh = Vec3::Zero();
+            const GrainId a = s.id[i], b = s.id[jj];
+            if (pair_hist.find(std::min(a, b), std::max(a, b), sh) && a > b) sh = -sh;
+            part.i.push_back(i);
+            part.j.push_back(Index(jj));
+            part.image_x.push_back(std::int8_t(img[0]));
+            part.image_y.push_back(std::int8_t(img[1]));
+            part.shear.push_back(sh);
+          }
+        }
     }
   });
   PairRecords L;

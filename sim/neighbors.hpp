@@ -39,7 +39,7 @@ void update_near_pairs(const Model& model, State& state, double moved_m);
 bool near_pairs_hold(const Model& model, const State& state, double moved_m);
 
 // The grain pairs listed once, in pair order (what index_contact_lists was given, springs as
-// they are now): for a checkpoint, and for the history a rebuild carries over.
+// they are now): for a checkpoint.
 PairRecords grain_pairs(const State& state);
 
 // The periodic shifts that an entry's flags stand for. The shift is added to the pair's j,

@@ -123,7 +123,7 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
 
   while (state.step < total) {
     const double dem_t0 = omp_get_wtime();
-    step(model, state);
+    step(model, state, &info.stages);
     const double dem_t1 = omp_get_wtime();
     info.dem_wall_s += dem_t1 - dem_t0;
     if (state.t_s >= 0) {
@@ -191,8 +191,12 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
     }
     info.instruments_wall_s += omp_get_wtime() - avi_t0;
   }
+  info.rebuilds = state.rebuilds;
   writer.finish(series, instruments, model.seed, info);
   std::filesystem::remove(ckpt);
+  const StageTimes& st = info.stages;
+  L->info("DEM: {:.1f} s; neighbour lists {:.1f} s ({} builds), pass {:.1f} s, wall loads {:.1f} s", info.dem_wall_s,
+          st.neighbors_s, info.rebuilds, st.contacts_s, st.loads_s);
   if (!instruments.empty() && info.dem_released_wall_s > 0)
     L->info("instruments: {:.2f} s, {:.2f} % of the DEM's {:.1f} s after the release", info.instruments_wall_s,
             100.0 * info.instruments_wall_s / info.dem_released_wall_s, info.dem_released_wall_s);
