@@ -95,7 +95,10 @@ Model compile_model(const Scene& s) {
   for (const auto& g : m.grains) dmin = std::min(dmin, g.diameter_m), dmax = std::max(dmax, g.diameter_m);
   m.r_min_m = 0.5 * dmin;
   m.r_max_m = 0.5 * dmax;
-  m.skin_m = 0.1 * dmax;
+  // A wider skin means fewer rebuilds in a flow and more listed pairs to search and choose from;
+  // the pass tests the near pairs whatever the skin. 0.2 made the EX scene's lists half as
+  // costly as 0.1, and 0.3 or 0.5 gained no more (BENCHMARKS.md, session 23).
+  m.skin_m = 0.2 * dmax;
 
   // Contact laws and the time step.
   m.grain_grain = make_law(s.contact, false);

@@ -123,8 +123,8 @@ Grid make_grid(const Model& model, const State& s) {
   return g;
 }
 
-// The near pairs: the touching ones, and those whose gap at the build was under gap_m (every pair
-// when gap_m is infinite or the build's positions are not known). Each takes its contact from the
+// The near pairs: the touching ones, and those whose gap is now under gap_m (every pair when gap_m
+// is infinite). Each takes its contact from the
 // near pairs it replaces: a touching pair is near in both. Written into the lists kept for the
 // next choice (ContactList::near_next) while the last are read, by every thread at once: each
 // takes a contiguous range of grains, counts its near pairs, and writes them where the counts of
@@ -134,7 +134,7 @@ Grid make_grid(const Model& model, const State& s) {
 void index_near_pairs(const Model& model, State& s, double gap_m) {
   ContactList& C = s.contacts;
   const std::size_t n = s.size();
-  const bool all = std::isinf(gap_m) || s.x_at_build_m.size() != n;
+  const bool all = std::isinf(gap_m);
   const ImageShifts shifts(model);
   C.near_gap_m = all ? std::numeric_limits<double>::infinity() : gap_m;
   // What pair k of grain p is now: kApart (not near), kNear, or kTouching (near, with a contact).
@@ -143,7 +143,7 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
     if (C.touching(k)) return kTouching;
     const Index q = C.j[k];
     const double reach = s.r_m[p] + s.r_m[q] + gap_m;
-    return all || shifts.separation(s.x_at_build_m[p], s.x_at_build_m[q], C.image[k]).squaredNorm() < reach * reach
+    return all || shifts.separation(s.x_m[p], s.x_m[q], C.image[k]).squaredNorm() < reach * reach
                ? kNear
                : kApart;
   };
@@ -188,6 +188,8 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
     }
   });
   C.near.swap(C.near_next), C.contact.swap(C.contact_next);
+  s.moved_since_near_m = 0;
+  ++C.choices;
 }
 
 // The near pairs' bound holds with room for rounding (positions are known to about 1e-15 m).
@@ -195,27 +197,24 @@ constexpr double kNearRounding_m = 1e-9;
 
 }  // namespace
 
-bool near_pairs_hold(const Model& model, const State& s, double moved_m) {
+bool near_pairs_hold(const Model& model, const State& s) {
   const ContactList& C = s.contacts;
   const bool indexed = C.near_first.size() == s.size() + 1;
-  return indexed &&
-         (std::isinf(C.near_gap_m) || (model.near_pairs_only && 2.0 * moved_m + kNearRounding_m < C.near_gap_m));
+  return indexed && (std::isinf(C.near_gap_m) ||
+                     (model.near_pairs_only && 2.0 * s.moved_since_near_m + kNearRounding_m < C.near_gap_m));
 }
 
-void update_near_pairs(const Model& model, State& s, double moved_m) {
-  if (near_pairs_hold(model, s, moved_m)) return;
-  // Twice the gap the grains need, on a ladder of halved skins: a handful of widenings between
-  // two builds, each costing about what the tests of one pass do. The need is that of the grains
-  // as far as they may be kAheadPasses passes on, at the last pass's fastest drift: in a flow,
-  // where a step moves the grains a good part of the smallest gaps, a gap for where they are now
-  // is soon outgrown, and each widening chooses the near pairs again (the EX scene ran 1.08x
-  // faster for this; BENCHMARKS.md, session 22). In a bed at rest the drift is far below the
-  // smallest gap, and the choice is as it was.
-  double gap_m = std::max(model.skin_m / 1024, 4 * kNearRounding_m);
-  constexpr double kAheadPasses = 16;
-  const double ahead_m = moved_m + kAheadPasses * s.drift_m;
-  while (gap_m < model.skin_m && gap_m < 4.0 * ahead_m + kNearRounding_m) gap_m *= 2;
-  const bool narrower = model.near_pairs_only && gap_m < model.skin_m;
+void update_near_pairs(const Model& model, State& s) {
+  if (near_pairs_hold(model, s)) return;
+  // The gap lets the grains move kAheadPasses passes at the last pass's fastest drift before the
+  // next choice. A choice tests every listed pair once, which in the EX scene costs about three
+  // passes: with 16 passes the scene chose too often, and with 64 its passes tested wider shells
+  // (BENCHMARKS.md, session 23). A bed at rest, with no drift, takes the floor, a small part of
+  // the skin.
+  constexpr double kAheadPasses = 32;
+  const double gap_m = std::max(2.0 * kAheadPasses * s.drift_m, model.skin_m / 1024) + kNearRounding_m;
+  // A listed pair is at most the skin and twice the distance to a rebuild apart (needs_rebuild).
+  const bool narrower = model.near_pairs_only && gap_m < 2.0 * model.skin_m;
   index_near_pairs(model, s, narrower ? gap_m : std::numeric_limits<double>::infinity());
 }
 
@@ -448,7 +447,7 @@ void rebuild_neighbors(const Model& model, State& s) {
   s.x_at_build_m = s.x_m;
   s.t_at_build_s = s.t_s;
   ++s.rebuilds;
-  update_near_pairs(model, s, 0.0);  // the grains are where the lists were built
+  update_near_pairs(model, s);
 }
 
 }  // namespace flume

@@ -25,18 +25,20 @@ void rebuild_neighbors(const Model& model, State& state);
 // when next found apart.
 void index_contact_lists(State& state, const PairRecords& pairs);
 
-// The near pairs. A pair whose gap was g when the lists were built cannot touch while no grain is
-// g/2 from where it was then. So while the grains have moved less than the skin allows, the pass
-// tests only the pairs near enough at the build to touch with the grains where they are now, and
-// those touching when the near pairs were chosen: a pair left out is apart and holds no spring,
-// as its test would have found, so the bits are the same. A quiet bed thus tests half its pairs (BENCHMARKS.md). Call
-// before each pass with how far any grain now is, or may be, from where the lists were built (0
-// right after a build); the near pairs are widened, step by step, as the grains move. Only the
-// grains' places now matter: a pair left out at each pass since it was last tested was apart at
-// each, and holds no spring.
-void update_near_pairs(const Model& model, State& state, double moved_m);
-// Whether the near pairs as they are hold the pass's contacts, for grains that far from the build.
-bool near_pairs_hold(const Model& model, const State& state, double moved_m);
+// The near pairs: a second list within the listed pairs, of those whose gap was under near_gap_m
+// where the grains were when it was chosen, and those touching then. A pair with a gap g then
+// cannot touch while no grain has moved g/2 since, so while the grains have moved less than
+// half that gap (State::moved_since_near_m) the pass tests only the near pairs: a pair left out
+// is apart and holds no spring, as its test would have found, so the bits are the same. The gap
+// is what the grains may move in some passes at the last pass's fastest drift. It is measured
+// from where the grains are, not from the build: in a flow the grains move together, far from
+// where the lists were built and little against each other, so the pass tests the pairs within
+// that gap whatever the skin, and a wider skin costs the pass nothing (BENCHMARKS.md, session
+// 23). A quiet bed tests half its pairs. Call before each pass; the near pairs are chosen again
+// when the grains may have moved too far.
+void update_near_pairs(const Model& model, State& state);
+// Whether the near pairs as they are hold the pass's contacts.
+bool near_pairs_hold(const Model& model, const State& state);
 
 // The grain pairs listed once, in pair order (what index_contact_lists was given, springs as
 // they are now): for a checkpoint.

@@ -4,6 +4,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "sim/model.hpp"
@@ -68,7 +69,8 @@ struct ContactList {
   std::vector<Near> near_next;               // room for the next choice of near pairs (sim/neighbors.cpp)
   std::vector<Contact> contact_next;
   std::uint32_t passes = 1;
-  double near_gap_m = 0;  // near: the pairs whose gap at the build was under this, and the touching ones
+  double near_gap_m = 0;  // near: the pairs whose gap was under this when chosen, and the touching ones
+  std::int64_t choices = 0;  // of near pairs, since the state was made
 
   std::size_t pairs() const { return j.size(); }
   bool near_touching(std::size_t a) const { return contact[a].touched_in == passes; }  // near pair a, at the last pass
@@ -140,9 +142,11 @@ struct State {
   // lists were built (inf: unknown). The next step starts from them.
   std::vector<Vec3> v_half_m_s, w_half_rad_s, x_next_m;
   double next_moved_bound_m = 0;
-  // The farthest drift of the last pass: how wide the next near pairs are chosen (update_near_pairs).
-  // Not saved: it chooses which pairs the pass tests, never what it computes.
+  // The farthest drift of the last pass: how wide the next near pairs are chosen (update_near_pairs);
+  // and a bound on how far any grain is from where it was when they were chosen (inf: unknown).
+  // Not saved: they choose which pairs the pass tests, never what it computes.
   double drift_m = 0;
+  double moved_since_near_m = std::numeric_limits<double>::infinity();
   // The half-step velocities the last pass started from (t - dt/2; t itself after initialize();
   // with the block's velocity added at the release, which the pass gave the next half step).
   // The next pass writes its own over them, once it has read the others (one pair of arrays in,

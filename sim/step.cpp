@@ -606,6 +606,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   constexpr double kDriftRounding_m = 1e-12;
   s.drift_m = model.dt_s * std::sqrt(speed2);
   s.next_moved_bound_m = moved_m + s.drift_m + kDriftRounding_m;
+  s.moved_since_near_m += s.drift_m + kDriftRounding_m;
   rebalance(s.split, n, busy_s);
 }
 
@@ -656,7 +657,7 @@ double prepare_lists(const Model& model, State& s, double moved_m) {
     rebuild_neighbors(model, s);
     return 0.0;
   }
-  update_near_pairs(model, s, moved_m);
+  update_near_pairs(model, s);
   return moved_m;
 }
 
@@ -682,6 +683,7 @@ void rebalance(ThreadSplit& split, std::int64_t n, const std::vector<double>& bu
 }
 
 void initialize(const Model& model, State& s, Lists lists) {
+  s.moved_since_near_m = std::numeric_limits<double>::infinity();  // the grains may have been moved from outside
   const double moved_m = prepare_lists(
       model, s, lists == Lists::keep_while_valid ? farthest_from_build_m(s) : std::numeric_limits<double>::infinity());
   s.v_half_m_s = s.velocities_m_s();  // the forces of the initial state see its own velocities
@@ -697,9 +699,9 @@ void step(const Model& model, State& s, StageTimes* T) {
   s.t_s = model.time_at(s.step);
   double moved_m = s.next_moved_bound_m;
   timed(T ? &T->neighbors_s : nullptr, [&] {
-    // The distance itself decides whenever the bound would call for a rebuild or wider near pairs:
-    // a rebuild comes at the step it would if the distance were measured at every step.
-    if (needs_rebuild(model, s, moved_m) || !near_pairs_hold(model, s, moved_m)) moved_m = farthest_from_build_m(s);
+    // The distance itself decides whenever the bound would call for a rebuild: a rebuild comes at
+    // the step it would if the distance were measured at every step.
+    if (needs_rebuild(model, s, moved_m)) moved_m = farthest_from_build_m(s);
     moved_m = prepare_lists(model, s, moved_m);
   });
   const bool release = s.step == model.settle_steps && model.release_velocity_m_s != 0;

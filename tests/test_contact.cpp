@@ -262,10 +262,10 @@ TEST_CASE("the threads' split moves towards equal busy times", "[determinism]") 
   CHECK(three.start_fraction[2] == Approx(2.0 / 3 + 0.4 / 3));
 }
 
-// The pass tests only the near pairs (sim/neighbors.hpp): the pairs close enough at the last build
-// to have touched since. Twin runs of the settling heap, one with every pair tested at every pass,
-// must end with the same bits, while the other has left pairs out and widened its near pairs as
-// the grains moved.
+// The pass tests only the near pairs (sim/neighbors.hpp): the pairs close enough when they were
+// last chosen to have touched since. Twin runs of the settling heap, one with every pair tested at
+// every pass, must end with the same bits, while the other has left pairs out and chosen its near
+// pairs again between builds as the grains moved.
 TEST_CASE("the near pairs leave out only pairs that are apart", "[contact][determinism]") {
   const Heap heap = settling_heap();
   Model every_pair = heap.model;
@@ -273,22 +273,21 @@ TEST_CASE("the near pairs leave out only pairs that are apart", "[contact][deter
   State near = heap.state(), all = heap.state();
   initialize(heap.model, near);
   initialize(every_pair, all);
-  std::int64_t listed = 0, tested = 0, widenings = 0;
+  std::int64_t listed = 0, tested = 0, choices_between_builds = 0;
   for (int k = 1; k <= 8000; ++k) {
-    const double gap_before_m = near.contacts.near_gap_m;
-    const std::int64_t builds_before = near.rebuilds;
+    const std::int64_t choices_before = near.contacts.choices, builds_before = near.rebuilds;
     step(heap.model, near);
     step(every_pair, all);
     REQUIRE(all.contacts.near.size() == all.contacts.pairs());
     listed += std::int64_t(near.contacts.pairs());
     tested += std::int64_t(near.contacts.near.size());
-    widenings += near.rebuilds == builds_before && near.contacts.near_gap_m > gap_before_m;
+    choices_between_builds += near.rebuilds == builds_before && near.contacts.choices > choices_before;
   }
-  INFO("pairs listed " << listed << ", tested " << tested << ", widenings " << widenings << ", builds "
-                       << near.rebuilds);
+  INFO("pairs listed " << listed << ", tested " << tested << ", choices between builds " << choices_between_builds
+                       << ", builds " << near.rebuilds);
   CHECK(state_hash(near) == state_hash(all));
   CHECK(tested < 0.9 * double(listed));
-  CHECK(widenings > 10);
+  CHECK(choices_between_builds > 10);
 }
 
 // A pair's record says which pass last found it touching (ContactList::Contact); the spring

@@ -195,8 +195,9 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
   writer.finish(series, instruments, model.seed, info);
   std::filesystem::remove(ckpt);
   const StageTimes& st = info.stages;
-  L->info("DEM: {:.1f} s; neighbour lists {:.1f} s ({} builds), pass {:.1f} s, wall loads {:.1f} s", info.dem_wall_s,
-          st.neighbors_s, info.rebuilds, st.contacts_s, st.loads_s);
+  L->info("DEM: {:.1f} s; neighbour lists {:.1f} s ({} builds, {} choices of near pairs), pass {:.1f} s, wall loads "
+          "{:.1f} s",
+          info.dem_wall_s, st.neighbors_s, info.rebuilds, state.contacts.choices, st.contacts_s, st.loads_s);
   if (!instruments.empty() && info.dem_released_wall_s > 0)
     L->info("instruments: {:.2f} s, {:.2f} % of the DEM's {:.1f} s after the release", info.instruments_wall_s,
             100.0 * info.instruments_wall_s / info.dem_released_wall_s, info.dem_released_wall_s);
