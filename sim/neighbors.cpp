@@ -167,7 +167,10 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
     before[thread + 1] = count;
   });
   for (int thread = 0; thread < threads; ++thread) before[thread + 1] += before[thread];
-  C.near_next.resize(std::size_t(before[threads])), C.contact_next.resize(std::size_t(before[threads]));
+  // A list that outgrows its room gets an eighth more, not the twice as much that resize would give.
+  const std::size_t count = std::size_t(before[threads]);
+  if (C.near_next.capacity() < count) C.near_next.reserve(count + count / 8), C.contact_next.reserve(count + count / 8);
+  C.near_next.resize(count), C.contact_next.resize(count);
   team.run([&](int thread) {
     const std::size_t p0 = first_grain(thread), p1 = first_grain(thread + 1);
     const std::vector<std::uint8_t>& of = kinds[thread];
