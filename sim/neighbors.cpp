@@ -124,13 +124,12 @@ Grid make_grid(const Model& model, const State& s) {
 }
 
 // The near pairs: the touching ones, and those whose gap is now under gap_m (every pair when gap_m
-// is infinite). Each takes its contact from the
-// near pairs it replaces: a touching pair is near in both. Written into the lists kept for the
-// next choice (ContactList::near_next) while the last are read, by every thread at once: each
-// takes a contiguous range of grains, counts its near pairs, and writes them where the counts of
-// the ranges before it put them, so the list is the same whatever the thread count. Joined by one
-// thread, the lists made the neighbour stage 1.6x as long at 300,000 grains (BENCHMARKS.md,
-// session 22).
+// is infinite). Each takes its contact from the near pairs it replaces: a touching pair is near in
+// both. Written into the lists kept for the next choice (ContactList::near_next) while the last
+// are read, by every thread at once: each takes a contiguous range of grains, counts its near
+// pairs, and writes them where the counts of the ranges before it put them, so the list is the
+// same whatever the thread count. Joined by one thread, the lists made the neighbour stage 1.6x
+// as long at 300,000 grains (BENCHMARKS.md, session 22).
 void index_near_pairs(const Model& model, State& s, double gap_m) {
   ContactList& C = s.contacts;
   const std::size_t n = s.size();
