@@ -218,6 +218,7 @@ struct Row2 {
   }
 };
 inline Row2 operator+(const Row2& p, const Row2& q) { return {_mm_add_pd(p.a, q.a), _mm_add_pd(p.b, q.b), _mm_add_pd(p.c, q.c)}; }
+inline Row2 operator-(const Row2& p, const Row2& q) { return {_mm_sub_pd(p.a, q.a), _mm_sub_pd(p.b, q.b), _mm_sub_pd(p.c, q.c)}; }
 inline Row2 operator*(const Row2& p, const Row2& q) { return {_mm_mul_pd(p.a, q.a), _mm_mul_pd(p.b, q.b), _mm_mul_pd(p.c, q.c)}; }
 inline Row2 operator/(const Row2& p, const Row2& q) { return {_mm_div_pd(p.a, q.a), _mm_div_pd(p.b, q.b), _mm_div_pd(p.c, q.c)}; }
 inline Row2 operator*(double s, const Row2& q) { return Row2::spread(Lanes2(s)) * q; }
@@ -262,6 +263,9 @@ struct Row4 {
 };
 inline Row4 operator+(const Row4& p, const Row4& q) {
   return {_mm256_add_pd(p.a, q.a), _mm256_add_pd(p.b, q.b), _mm256_add_pd(p.c, q.c)};
+}
+inline Row4 operator-(const Row4& p, const Row4& q) {
+  return {_mm256_sub_pd(p.a, q.a), _mm256_sub_pd(p.b, q.b), _mm256_sub_pd(p.c, q.c)};
 }
 inline Row4 operator*(const Row4& p, const Row4& q) {
   return {_mm256_mul_pd(p.a, q.a), _mm256_mul_pd(p.b, q.b), _mm256_mul_pd(p.c, q.c)};

@@ -151,6 +151,10 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   auto first_grain = [&](int thread) { return first_of_range(n, thread, threads); };
   std::vector<std::int64_t> before(threads + 1, 0);  // near pairs in the ranges before each
   std::vector<std::vector<std::uint8_t>> kinds(threads);  // of each of a range's pairs
+  // The bounds of the grains' velocities, componentwise, in each range: the frame is their middle.
+  const bool with_velocities = s.v_half_m_s.size() == n;
+  std::vector<Vec3> v_lo(threads, Vec3::Constant(std::numeric_limits<double>::infinity()));
+  std::vector<Vec3> v_hi(threads, -v_lo[0]);
   C.near_first.resize(n + 1);
   C.near_first[0] = 0;
   team.run([&](int thread) {
@@ -164,7 +168,15 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
       C.near_first[p + 1] = count;  // within the range, for now
     }
     before[thread + 1] = count;
+    if (with_velocities) {
+      Vec3 lo = v_lo[thread], hi = v_hi[thread];  // in registers: the vectors' elements may alias the velocities
+      for (std::size_t p = p0; p < p1; ++p) lo = lo.cwiseMin(s.v_half_m_s[p]), hi = hi.cwiseMax(s.v_half_m_s[p]);
+      v_lo[thread] = lo, v_hi[thread] = hi;
+    }
   });
+  for (int thread = 1; thread < threads; ++thread)
+    v_lo[0] = v_lo[0].cwiseMin(v_lo[thread]), v_hi[0] = v_hi[0].cwiseMax(v_hi[thread]);
+  s.frame_m_s = n > 0 && with_velocities ? Vec3(0.5 * (v_lo[0] + v_hi[0])) : Vec3::Zero();
   for (int thread = 0; thread < threads; ++thread) before[thread + 1] += before[thread];
   // A list that outgrows its room gets an eighth more, not the twice as much that resize would give.
   const std::size_t count = std::size_t(before[threads]);

@@ -27,15 +27,16 @@ void index_contact_lists(State& state, const PairRecords& pairs);
 
 // The near pairs: a second list within the listed pairs, of those whose gap was under near_gap_m
 // where the grains were when it was chosen, and those touching then. A pair with a gap g then
-// cannot touch while no grain has moved g/2 since, so while the grains have moved less than
-// half that gap (State::moved_since_near_m) the pass tests only the near pairs: a pair left out
-// is apart and holds no spring, as its test would have found, so the bits are the same. The gap
-// is what the grains may move in some passes at the last pass's fastest drift. It is measured
-// from where the grains are, not from the build: in a flow the grains move together, far from
-// where the lists were built and little against each other, so the pass tests the pairs within
-// that gap whatever the skin, and a wider skin costs the pass nothing (BENCHMARKS.md, session
-// 23). A quiet bed tests half its pairs. Call before each pass; the near pairs are chosen again
-// when the grains may have moved too far.
+// cannot touch while no grain has moved g/2 since in one frame, so while the grains have moved
+// less than half that gap (State::moved_since_near_m, in State::frame_m_s, which moves with the
+// grains) the pass tests only the near pairs: a pair left out is apart and holds no spring, as
+// its test would have found, so the bits are the same. The gap is what the grains may move in
+// some passes at the last pass's fastest drift in that frame. It is measured from where the
+// grains are, not from the build: in a flow the grains move together, far from where the lists
+// were built and little against each other, so the pass tests the pairs within that gap whatever
+// the skin, and a wider skin costs the pass nothing (BENCHMARKS.md, sessions 23 and 24). A quiet
+// bed tests half its pairs. Call before each pass; the near pairs are chosen again when the
+// grains may have moved too far.
 void update_near_pairs(const Model& model, State& state);
 // Whether the near pairs as they are hold the pass's contacts.
 bool near_pairs_hold(const Model& model, const State& state);

@@ -142,9 +142,16 @@ struct State {
   // lists were built (inf: unknown). The next step starts from them.
   std::vector<Vec3> v_half_m_s, w_half_rad_s, x_next_m;
   double next_moved_bound_m = 0;
-  // The farthest drift of the last pass: how wide the next near pairs are chosen (update_near_pairs);
-  // and a bound on how far any grain is from where it was when they were chosen (inf: unknown).
-  // Not saved: they choose which pairs the pass tests, never what it computes.
+  // The near pairs' frame: a velocity, the middle of the grains' velocities (componentwise) when the
+  // near pairs were chosen. Two grains' distance changes by no more than the sum of their drifts
+  // in any one frame, and in a frame that moves with the grains the drifts are smaller, so the
+  // near pairs can be chosen narrower: a flow moves much as a whole, and the paper's block starts
+  // at 2.7 m/s as one (BENCHMARKS.md, session 24).
+  Vec3 frame_m_s = Vec3::Zero();
+  // The farthest drift of the last pass, in the frame: how wide the next near pairs are chosen
+  // (update_near_pairs); and a bound on how far any grain is, in the frame, from where it was when
+  // they were chosen (inf: unknown). Not saved: they choose which pairs the pass tests, never
+  // what it computes.
   double drift_m = 0;
   double moved_since_near_m = std::numeric_limits<double>::infinity();
   // The half-step velocities the last pass started from (t - dt/2; t itself after initialize();

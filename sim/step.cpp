@@ -50,6 +50,13 @@ struct Pass {
     Vec3 lo, hi, v;
     bool active;
   };
+  // The squares of the fastest drift's speed, of the grains integrated so far: as it is, which
+  // bounds how far they are from where the lists were built, and in the near pairs' frame
+  // (State::frame_m_s), which bounds how they move against each other.
+  struct Fastest {
+    double speed2 = 0, in_frame2 = 0;
+    void take(const Fastest& o) { speed2 = std::max(speed2, o.speed2), in_frame2 = std::max(in_frame2, o.in_frame2); }
+  };
   struct CrossWrite {  // a touching pair across two ranges, with its spring as its i left it
     std::int32_t near;  // the pair's place in the near pairs
     Vec3 shear_m;
@@ -95,6 +102,7 @@ struct Pass {
   bool release;
   bool ordinary;  // an ordinary step: the kick to t is half a step (first_kick_s == dt / 2), no release
   Vec3 gravity;
+  Vec3 frame_m_s;  // the drifts are measured against this velocity (State::frame_m_s)
   ContactLaw gg, gw;
   ImageShifts shifts;
   const std::int32_t* near_first;
@@ -381,10 +389,10 @@ struct Pass {
   }
 
   // Velocity Verlet for grain p from its sums: the kick to t, the block's velocity at the
-  // release, the half kick to t + dt/2 and the drift to t + dt; returns the square of the drift's
-  // speed. The first pass and the release step take this general expression; an ordinary step
-  // takes ordinary_kick_and_drift, two grains at a time, which gives the same bits.
-  double integrate(std::int64_t p, Vec3& v_next, Vec3& w_next, Vec3& x_next) const {
+  // release, the half kick to t + dt/2 and the drift to t + dt; fastest takes the drift's speed.
+  // The first pass and the release step take this general expression; an ordinary step takes
+  // ordinary_kick_and_drift, two grains at a time, which gives the same bits.
+  void integrate(std::int64_t p, Vec3& v_next, Vec3& w_next, Vec3& x_next, Fastest& fastest) const {
     const Vec3 &f = force_sum[p], &tq = torque_sum[p];
     const double h = 0.5 * dt, kick_v = h * inv_m[p], kick_w = h * inv_i[p];
     Vec3 v = vh[p] + first_kick_s * inv_m[p] * f;
@@ -392,7 +400,7 @@ struct Pass {
     v_next = v + kick_v * f;
     w_next = (wh[p] + first_kick_s * inv_i[p] * tq) + kick_w * tq;
     x_next = x[p] + dt * v_next;
-    return v_next.squaredNorm();
+    fastest.take({v_next.squaredNorm(), (v_next - frame_m_s).squaredNorm()});
   }
 
   // The same for an ordinary step (see `ordinary`): its two kicks are one product added twice,
@@ -430,21 +438,21 @@ struct Pass {
 
   // An ordinary step's grains from p on, R::kGrains at a time in whole registers (R: Row2 or Row4,
   // sim/lanes.hpp), while a whole row fits before b1: their kinematics and their sums' reset, as
-  // integrate_block. Returns the first grain not taken; speed2 takes the square of the fastest drift.
+  // integrate_block. Returns the first grain not taken; fastest takes their drifts' speeds.
   template <class R, bool kStream>
   [[gnu::always_inline]] std::int64_t ordinary_rows(std::int64_t p, std::int64_t b1, std::int64_t end,
-                                                    double& speed2) const {
+                                                    Fastest& fastest) const {
     using L = typename R::Lanes;
     const L h(0.5 * dt);
-    const R weight_of_unit_mass = R::same(gravity), zero = R::same(Vec3::Zero());
-    L fastest(0.0);
+    const R weight_of_unit_mass = R::same(gravity), zero = R::same(Vec3::Zero()), frame = R::same(frame_m_s);
+    L speed2(0.0), in_frame2(0.0);
     for (; p + R::kGrains <= b1; p += R::kGrains) {
       if constexpr (kStream) prefetch_partner(p + prefetch_ahead, end);
       const L inv_m_p = L::load(inv_m + p), inv_i_p = L::load(inv_i + p);
       R v, w, xn;
       ordinary_kick_and_drift(R::load(vh + p), R::load(wh + p), R::load(x + p), R::load(force_sum + p),
                               R::load(torque_sum + p), R::spread(h * inv_m_p), R::spread(h * inv_i_p), v, w, xn);
-      fastest = max(fastest, v.squared_norms());
+      speed2 = max(speed2, v.squared_norms()), in_frame2 = max(in_frame2, (v - frame).squared_norms());
       if constexpr (kStream) {
         v.stream(vh_out + p), w.stream(wh_out + p), xn.stream(x_out + p);
       } else {
@@ -453,27 +461,27 @@ struct Pass {
       (weight_of_unit_mass / R::spread(inv_m_p)).store(force_sum + p);  // weight_n's expression
       zero.store(torque_sum + p);
     }
-    speed2 = std::max(speed2, largest(fastest));
+    fastest.take({largest(speed2), largest(in_frame2)});
     return p;
   }
 
   // Integrates grains [b0, b1) of the range that ends at end, and resets their sums for the next
-  // pass; returns the square of the fastest drift. An ordinary step takes the grains several at a
+  // pass; returns their fastest drifts. An ordinary step takes the grains several at a
   // time, in whole registers: four where the build has AVX2, or two from an even grain when kStream.
   // kStream: it then writes the next kinematics around the cache (the arrays are 16-byte aligned,
   // see streams), which saves reading each line from memory before writing it over, and
   // prefetches the partners of later blocks.
   template <bool kOrdinary, bool kStream>
-  double integrate_block(std::int64_t b0, std::int64_t b1, std::int64_t end) const {
-    double speed2 = 0;
+  Fastest integrate_block(std::int64_t b0, std::int64_t b1, std::int64_t end) const {
+    Fastest fastest;
     auto one = [&](std::int64_t p) {
       if constexpr (kOrdinary) {
         const double h = 0.5 * dt;
         ordinary_kick_and_drift(vh[p], wh[p], x[p], force_sum[p], torque_sum[p], h * inv_m[p], h * inv_i[p], vh_out[p],
                                 wh_out[p], x_out[p]);
-        speed2 = std::max(speed2, vh_out[p].squaredNorm());
+        fastest.take({vh_out[p].squaredNorm(), (vh_out[p] - frame_m_s).squaredNorm()});
       } else {
-        speed2 = std::max(speed2, integrate(p, vh_out[p], wh_out[p], x_out[p]));
+        integrate(p, vh_out[p], wh_out[p], x_out[p], fastest);
       }
       force_sum[p] = weight_n(gravity, inv_m[p]);  // the next pass's start
       torque_sum[p].setZero();
@@ -484,30 +492,28 @@ struct Pass {
         if (p < b1 && p % 2 != 0) one(p++);
       } else {
 #ifdef __AVX2__
-        p = ordinary_rows<Row4, false>(p, b1, end, speed2);
+        p = ordinary_rows<Row4, false>(p, b1, end, fastest);
 #endif
       }
-      p = ordinary_rows<Row2, kStream>(p, b1, end, speed2);
+      p = ordinary_rows<Row2, kStream>(p, b1, end, fastest);
     }
     for (; p < b1; ++p) one(p);
-    return speed2;
+    return fastest;
   }
 
-  // One thread's range [begin, end), a block at a time; returns the square of the fastest drift.
+  // One thread's range [begin, end), a block at a time; returns its fastest drifts.
   template <bool kStream>
-  double sweep(std::int64_t begin, std::int64_t end, Block& block, std::vector<CrossWrite>& cross) const {
-    double speed2 = 0;
+  Fastest sweep(std::int64_t begin, std::int64_t end, Block& block, std::vector<CrossWrite>& cross) const {
+    Fastest fastest;
     for (std::int64_t b0 = begin; b0 < end; b0 += kBlock) {
       const std::int64_t b1 = std::min(end, b0 + kBlock);
       find_touches(b0, b1, block);
       evaluate_touches(end, block, cross);
       wall_contacts(b0, b1, block);
-      const double block_speed2 =
-          ordinary ? integrate_block<true, kStream>(b0, b1, end) : integrate_block<false, false>(b0, b1, end);
-      speed2 = std::max(speed2, block_speed2);
+      fastest.take(ordinary ? integrate_block<true, kStream>(b0, b1, end) : integrate_block<false, false>(b0, b1, end));
     }
     if constexpr (kStream) _mm_sfence();  // the streamed stores reach memory before the threads meet
-    return speed2;
+    return fastest;
   }
 };
 
@@ -567,7 +573,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   }
   const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release,
                     !release && first_kick_s == 0.5 * model.dt_s,
-                    model.gravity_m_s2, model.grain_grain, model.grain_wall, ImageShifts(model),
+                    model.gravity_m_s2, s.frame_m_s, model.grain_grain, model.grain_wall, ImageShifts(model),
                     C.near_first.data(), C.near.data(), C.contact.data(), C.local_reach, C.wrapped_until, C.passes,
                     W.start.data(), W.p.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(), s.r_m.data(),
@@ -579,7 +585,8 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   const bool stream = streams(model, s);
   Team& team = Team::current();
   const int threads = team.size();
-  std::vector<double> busy_s(threads, 0.0), speed2_of(threads, 0.0);
+  std::vector<double> busy_s(threads, 0.0);
+  std::vector<Pass::Fastest> fastest_of(threads);
   team.run([&](int thread) {
     const Pass pass = shared;
     const std::int64_t begin = s.split.begin(n, thread, threads), end = s.split.begin(n, thread + 1, threads);
@@ -589,13 +596,14 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     thread_local Pass::Block block;
     cross.clear();
     pass.pairs_from_earlier_ranges(begin, end, block);
-    speed2_of[thread] = stream ? pass.sweep<true>(begin, end, block, cross) : pass.sweep<false>(begin, end, block, cross);
+    fastest_of[thread] = stream ? pass.sweep<true>(begin, end, block, cross) : pass.sweep<false>(begin, end, block, cross);
     busy_s[thread] = omp_get_wtime() - start_s;
     team.barrier();
     // Every j has read the records it needed: the pairs across ranges take their new state.
     for (const Pass::CrossWrite& w : cross) pass.record(w.near, w.shear_m);
   });
-  const double speed2 = *std::max_element(speed2_of.begin(), speed2_of.end());  // of the fastest drift
+  Pass::Fastest fastest;
+  for (const Pass::Fastest& f : fastest_of) fastest.take(f);
   ++C.passes;
   s.v_half_m_s.swap(s.v_half_prev_m_s);
   s.w_half_rad_s.swap(s.w_half_prev_rad_s);
@@ -603,9 +611,10 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   // No grain drifts farther than the fastest, dt * v, give or take the rounding of its position
   // (under 1e-15 m for a position within 8 m; this allows for a km). So the pass bounds the
   // distance from the build without reading where the lists were built: a stream less per grain.
+  // The same holds in the near pairs' frame.
   constexpr double kDriftRounding_m = 1e-12;
-  s.drift_m = model.dt_s * std::sqrt(speed2);
-  s.next_moved_bound_m = moved_m + s.drift_m + kDriftRounding_m;
+  s.drift_m = model.dt_s * std::sqrt(fastest.in_frame2);
+  s.next_moved_bound_m = moved_m + model.dt_s * std::sqrt(fastest.speed2) + kDriftRounding_m;
   s.moved_since_near_m += s.drift_m + kDriftRounding_m;
   rebalance(s.split, n, busy_s);
 }

@@ -290,6 +290,35 @@ TEST_CASE("the near pairs leave out only pairs that are apart", "[contact][deter
   CHECK(choices_between_builds > 10);
 }
 
+// Two grains close in no faster than twice the faster one's speed in any frame, so the near pairs
+// measure the drifts against the middle of the grains' velocities (State::frame_m_s): a heap that
+// moves as a whole tests about as few pairs as one at rest. The settling heap, and the same heap
+// moving at 2 m/s along x (ten times its grains' own speeds; it keeps most of it, sliding on the
+// floor): the moving one, with the pairs left out, must end with the bits of its twin that tests
+// every pair, and test under 1.2 times the pairs the heap at rest does: it tests about as many
+// (1.00), and with the drifts measured against a still frame it tested 1.45 times as many. A bound
+// 20 times too tight ends with other bits.
+TEST_CASE("the near pairs are chosen in the grains' own frame", "[contact][determinism]") {
+  const Heap heap = settling_heap();
+  Heap moving = heap;
+  for (Vec3& v : moving.v) v.x() += 2.0;
+  Model every_pair = heap.model;
+  every_pair.near_pairs_only = false;
+  State resting = heap.state(), near = moving.state(), all = moving.state();
+  initialize(heap.model, resting), initialize(heap.model, near), initialize(every_pair, all);
+  std::int64_t tested_resting = 0, tested_moving = 0;
+  for (int k = 1; k <= 3000; ++k) {
+    step(heap.model, resting), step(heap.model, near), step(every_pair, all);
+    tested_resting += std::int64_t(resting.contacts.near.size());
+    tested_moving += std::int64_t(near.contacts.near.size());
+  }
+  INFO("pairs tested at rest " << tested_resting << ", moving " << tested_moving << "; frame " << near.frame_m_s.transpose()
+                               << " m/s; builds " << resting.rebuilds << " and " << near.rebuilds);
+  CHECK(state_hash(near) == state_hash(all));
+  CHECK(near.frame_m_s.x() > 1.0);
+  CHECK(tested_moving < 1.2 * double(tested_resting));
+}
+
 // A pair's record says which pass last found it touching (ContactList::Contact); the spring
 // it holds otherwise is left from an earlier contact and must never be read, and the count of
 // passes starts again before it wraps, keeping the touching pairs' springs. Twin runs of the
