@@ -176,7 +176,9 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   });
   for (int thread = 1; thread < threads; ++thread)
     v_lo[0] = v_lo[0].cwiseMin(v_lo[thread]), v_hi[0] = v_hi[0].cwiseMax(v_hi[thread]);
-  s.frame_m_s = n > 0 && with_velocities ? Vec3(0.5 * (v_lo[0] + v_hi[0])) : Vec3::Zero();
+  // None for no grains or no velocities (bounds still infinite), or for a diverging run (until it stops).
+  const Vec3 middle = 0.5 * (v_lo[0] + v_hi[0]);
+  s.frame_m_s = middle.allFinite() ? middle : Vec3::Zero();
   for (int thread = 0; thread < threads; ++thread) before[thread + 1] += before[thread];
   // A list that outgrows its room gets an eighth more, not the twice as much that resize would give.
   const std::size_t count = std::size_t(before[threads]);

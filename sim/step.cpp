@@ -611,7 +611,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   // No grain drifts farther than the fastest, dt * v, give or take the rounding of its position
   // (under 1e-15 m for a position within 8 m; this allows for a km). So the pass bounds the
   // distance from the build without reading where the lists were built: a stream less per grain.
-  // The same holds in the near pairs' frame.
+  // So, too, in the near pairs' frame: dt * |v - frame|, for how the grains move against each other.
   constexpr double kDriftRounding_m = 1e-12;
   s.drift_m = model.dt_s * std::sqrt(fastest.in_frame2);
   s.next_moved_bound_m = moved_m + model.dt_s * std::sqrt(fastest.speed2) + kDriftRounding_m;
