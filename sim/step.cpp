@@ -56,6 +56,7 @@ struct Pass {
   struct Fastest {
     double speed2 = 0, in_frame2 = 0;
     void take(const Fastest& o) { speed2 = std::max(speed2, o.speed2), in_frame2 = std::max(in_frame2, o.in_frame2); }
+    void take(const Vec3& v_m_s, const Vec3& frame_m_s) { take({v_m_s.squaredNorm(), (v_m_s - frame_m_s).squaredNorm()}); }
   };
   struct CrossWrite {  // a touching pair across two ranges, with its spring as its i left it
     std::int32_t near;  // the pair's place in the near pairs
@@ -400,7 +401,7 @@ struct Pass {
     v_next = v + kick_v * f;
     w_next = (wh[p] + first_kick_s * inv_i[p] * tq) + kick_w * tq;
     x_next = x[p] + dt * v_next;
-    fastest.take({v_next.squaredNorm(), (v_next - frame_m_s).squaredNorm()});
+    fastest.take(v_next, frame_m_s);
   }
 
   // The same for an ordinary step (see `ordinary`): its two kicks are one product added twice,
@@ -479,7 +480,7 @@ struct Pass {
         const double h = 0.5 * dt;
         ordinary_kick_and_drift(vh[p], wh[p], x[p], force_sum[p], torque_sum[p], h * inv_m[p], h * inv_i[p], vh_out[p],
                                 wh_out[p], x_out[p]);
-        fastest.take({vh_out[p].squaredNorm(), (vh_out[p] - frame_m_s).squaredNorm()});
+        fastest.take(vh_out[p], frame_m_s);
       } else {
         integrate(p, vh_out[p], wh_out[p], x_out[p], fastest);
       }
