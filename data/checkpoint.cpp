@@ -132,7 +132,7 @@ void save_checkpoint(const std::string& path, const Model& model, const State& s
     g.write("v_half_m_s", s.v_half_m_s);
     g.write("w_half_rad_s", s.w_half_rad_s);
     g.write("x_next_m", s.x_next_m);
-    r.attr("next_moved_bound_m", s.next_moved_bound_m);
+    r.attr("next_moved_bound_m", s.next_since_build_bound.farthest_m);
     g.write("r_m", s.r_m);
     g.write("inv_mass_kg", s.inv_mass_kg);
     g.write("inv_inertia_kg_m2", s.inv_inertia_kg_m2);
@@ -178,7 +178,9 @@ void load_checkpoint(const std::string& path, const Model& model, State& s, RunS
   s.v_half_m_s = g.read_vec3("v_half_m_s");
   s.w_half_rad_s = g.read_vec3("w_half_rad_s");
   s.x_next_m = g.read_vec3("x_next_m");
-  s.next_moved_bound_m = r.attr_double("next_moved_bound_m");
+  // The half ranges' bound is not saved: the first step measures them, and the measure decides
+  // whenever the bound would (step.cpp), so the run goes on as it would have.
+  s.next_since_build_bound = {r.attr_double("next_moved_bound_m"), SinceBuild::unknown().half_range_m};
   s.r_m = g.read_doubles("r_m");
   s.inv_mass_kg = g.read_doubles("inv_mass_kg");
   s.inv_inertia_kg_m2 = g.read_doubles("inv_inertia_kg_m2");

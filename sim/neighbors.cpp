@@ -229,7 +229,7 @@ void update_near_pairs(const Model& model, State& s) {
   // the skin.
   constexpr double kAheadPasses = 32;
   const double gap_m = std::max(2.0 * kAheadPasses * s.drift_m, model.skin_m / 1024) + kNearRounding_m;
-  // A listed pair is at most the skin and twice the distance to a rebuild apart (needs_rebuild).
+  // A listed pair is at most two skins apart (needs_rebuild).
   const bool narrower = model.near_pairs_only && gap_m < 2.0 * model.skin_m;
   index_near_pairs(model, s, narrower ? gap_m : std::numeric_limits<double>::infinity());
 }
@@ -304,17 +304,32 @@ PairRecords grain_pairs(const State& s) {
   return P;
 }
 
-bool needs_rebuild(const Model& model, const State& s, double moved_m) {
+bool needs_rebuild(const Model& model, const State& s, const SinceBuild& since) {
   if (s.contacts.first.size() != s.size() + 1) return true;
-  return 2.0 * moved_m > model.skin_m || moved_m + max_wall_travel(model, s.t_at_build_s, s.t_s) > model.skin_m;
+  // A grain pair left out of the lists was a skin apart, or more, where they were built. On each
+  // axis two grains' displacements since differ by at most the range of all of them, twice the
+  // half range, so the pair cannot touch before twice the half ranges' norm reaches the skin. How
+  // the grains move against each other decides, not how far they move: a flow that moves much as
+  // a whole keeps its lists (BENCHMARKS.md, session 25).
+  if (2.0 * since.half_range_m.norm() > model.skin_m) return true;
+  // A grain left out of a wall's pairs was a skin from that wall: it cannot touch it before its own
+  // distance and the wall's travel add up to the skin. A grain past a periodic boundary is wrapped
+  // back at a build, so it never goes past by more than a skin either.
+  const bool places_matter = !model.walls.empty() || model.periodic.x || model.periodic.y;
+  return places_matter && since.farthest_m + max_wall_travel(model, s.t_at_build_s, s.t_s) > model.skin_m;
 }
 
-double farthest_from_build_m(const State& s) {
-  if (s.x_at_build_m.size() != s.size()) return std::numeric_limits<double>::infinity();
-  double moved2_m2 = 0;
-  for (std::size_t p = 0; p < s.size(); ++p)
-    moved2_m2 = std::max(moved2_m2, (s.x_m[p] - s.x_at_build_m[p]).squaredNorm());
-  return std::sqrt(moved2_m2);
+SinceBuild since_build(const State& s) {
+  if (s.x_at_build_m.size() != s.size()) return SinceBuild::unknown();
+  if (s.size() == 0) return {};
+  double farthest2_m2 = 0;
+  Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  for (std::size_t p = 0; p < s.size(); ++p) {
+    const Vec3 moved_m = s.x_m[p] - s.x_at_build_m[p];
+    farthest2_m2 = std::max(farthest2_m2, moved_m.squaredNorm());
+    lo = lo.cwiseMin(moved_m), hi = hi.cwiseMax(moved_m);
+  }
+  return {std::sqrt(farthest2_m2), 0.5 * (hi - lo)};
 }
 
 void rebuild_neighbors(const Model& model, State& s) {

@@ -1,6 +1,7 @@
 #pragma once
 // Stage 1 of a step: the neighbour search. A cell grid finds every grain pair and grain-wall
-// pair closer than the skin; the lists are reused until some grain has moved half a skin.
+// pair closer than the skin; the lists are reused until the grains may have moved a skin against
+// each other, or one may have moved a skin towards a wall (needs_rebuild).
 // Grains are re-sorted by cell at each rebuild for memory locality; tangential history is
 // carried over by stable grain id, so sorting and rebuilding never change the physics.
 #include "sim/model.hpp"
@@ -8,13 +9,13 @@
 
 namespace flume {
 
-// True when the lists built last time may miss a contact, given how far any grain is, or may be,
-// from where they were built [m].
-bool needs_rebuild(const Model& model, const State& state, double moved_m);
+// True when the lists built last time may miss a contact, given how far the grains are, or may
+// be, from where they were built.
+bool needs_rebuild(const Model& model, const State& state, const SinceBuild& since);
 
-// How far the grain farthest from where the lists were built is from there (inf: no build).
-// The pass only bounds it (step.cpp): this reads every grain's position twice.
-double farthest_from_build_m(const State& state);
+// How far the grains are from where the lists were built (unknown: no build). The pass only
+// bounds it (step.cpp): this reads every grain's position twice.
+SinceBuild since_build(const State& state);
 
 // Wraps periodic positions, drops grains past the outlet, re-sorts and rebuilds both lists.
 void rebuild_neighbors(const Model& model, State& state);

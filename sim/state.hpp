@@ -128,6 +128,18 @@ struct ThreadSplit {
   }
 };
 
+// How far the grains are from where the lists were built (State::x_at_build_m), or a bound on it
+// (inf: unknown). The grain pairs need how the grains have moved against each other, the wall pairs
+// how far each has moved (sim/neighbors.hpp, needs_rebuild).
+struct SinceBuild {
+  double farthest_m = 0;              // the distance of the grain farthest from where it was
+  Vec3 half_range_m = Vec3::Zero();  // per axis, half the range of the grains' displacements
+  static SinceBuild unknown() {
+    constexpr double inf = std::numeric_limits<double>::infinity();
+    return {inf, Vec3::Constant(inf)};
+  }
+};
+
 struct State {
   std::int64_t step = 0;  // steps since the start of settling
   double t_s = 0;         // time since release (negative while settling)
@@ -138,10 +150,10 @@ struct State {
   std::vector<double> r_m, inv_mass_kg, inv_inertia_kg_m2;
   std::vector<GrainId> id;
   // The integrator's own state (velocity Verlet): the velocities half kicked to t + dt/2 and the
-  // positions drifted to t + dt, with a bound on how far any of those positions is from where the
-  // lists were built (inf: unknown). The next step starts from them.
+  // positions drifted to t + dt, with a bound on how far those positions are from where the lists
+  // were built. The next step starts from them.
   std::vector<Vec3> v_half_m_s, w_half_rad_s, x_next_m;
-  double next_moved_bound_m = 0;
+  SinceBuild next_since_build_bound;
   // The near pairs' frame: a velocity, the middle of the grains' velocities (componentwise) when the
   // near pairs were chosen. Two grains' distance changes by no more than the sum of their drifts
   // in any one frame, and in a frame that moves with the grains the drifts are smaller, so the

@@ -556,8 +556,8 @@ bool streams(const Model& model, const State& s) {
   return state_bytes(s) > last_level_cache_bytes();
 }
 
-// moved_m: how far any grain may be from where the lists were built, before the pass's drift.
-void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, bool release, double moved_m) {
+// since: how far the grains may be from where the lists were built, before the pass's drift.
+void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, bool release, const SinceBuild& since) {
   std::vector<Pass::WallNow> walls(model.walls.size());
   for (std::size_t k = 0; k < walls.size(); ++k) {
     const Wall& w = model.walls[k];
@@ -612,10 +612,16 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   // No grain drifts farther than the fastest, dt * v, give or take the rounding of its position
   // (under 1e-15 m for a position within 8 m; this allows for a km). So the pass bounds the
   // distance from the build without reading where the lists were built: a stream less per grain.
-  // So, too, in the near pairs' frame: dt * |v - frame|, for how the grains move against each other.
+  // So, too, in the near pairs' frame: dt * |v - frame|, for how the grains move against each
+  // other; and on each axis, as the range of the grains' displacements grows by no more than the
+  // range of their velocities, which twice any frame's largest |v - frame| bounds. The bound of
+  // the half ranges is loose by up to sqrt(3) so, and the distances are measured more often (in
+  // the EX scene 4 times a build, 0.05 s of 26 s) than speeds tracked axis by axis, at every
+  // grain's integration, would need (BENCHMARKS.md, session 25).
   constexpr double kDriftRounding_m = 1e-12;
   s.drift_m = model.dt_s * std::sqrt(fastest.in_frame2);
-  s.next_moved_bound_m = moved_m + model.dt_s * std::sqrt(fastest.speed2) + kDriftRounding_m;
+  s.next_since_build_bound.farthest_m = since.farthest_m + model.dt_s * std::sqrt(fastest.speed2) + kDriftRounding_m;
+  s.next_since_build_bound.half_range_m = since.half_range_m.array() + (s.drift_m + kDriftRounding_m);
   s.moved_since_near_m += s.drift_m + kDriftRounding_m;
   rebalance(s.split, n, busy_s);
 }
@@ -660,15 +666,15 @@ void timed(double* acc, F&& f) {
   *acc += omp_get_wtime() - t0;
 }
 
-// Rebuilds the lists if the grains may have moved too far (moved_m), or keeps them and updates
+// Rebuilds the lists if the grains may have moved too far (since), or keeps them and updates
 // the near pairs; returns how far the grains now are from the build, or a bound on it.
-double prepare_lists(const Model& model, State& s, double moved_m) {
-  if (needs_rebuild(model, s, moved_m)) {
+SinceBuild prepare_lists(const Model& model, State& s, const SinceBuild& since) {
+  if (needs_rebuild(model, s, since)) {
     rebuild_neighbors(model, s);
-    return 0.0;
+    return {};
   }
   update_near_pairs(model, s);
-  return moved_m;
+  return since;
 }
 
 }  // namespace
@@ -694,12 +700,12 @@ void rebalance(ThreadSplit& split, std::int64_t n, const std::vector<double>& bu
 
 void initialize(const Model& model, State& s, Lists lists) {
   s.moved_since_near_m = std::numeric_limits<double>::infinity();  // the grains may have been moved from outside
-  const double moved_m = prepare_lists(
-      model, s, lists == Lists::keep_while_valid ? farthest_from_build_m(s) : std::numeric_limits<double>::infinity());
+  const SinceBuild since =
+      prepare_lists(model, s, lists == Lists::keep_while_valid ? since_build(s) : SinceBuild::unknown());
   s.v_half_m_s = s.velocities_m_s();  // the forces of the initial state see its own velocities
   s.w_half_rad_s = s.angular_velocities_rad_s();
   reset_sums(model, s);  // the model's gravity may have changed since the last pass
-  evaluate_and_integrate(model, s, 0.0, false, moved_m);  // no kick to t: the state is at t already
+  evaluate_and_integrate(model, s, 0.0, false, since);  // no kick to t: the state is at t already
   wall_loads(model, s);
 }
 
@@ -707,15 +713,15 @@ void step(const Model& model, State& s, StageTimes* T) {
   s.x_m.swap(s.x_next_m);  // the drift the last pass made
   ++s.step;
   s.t_s = model.time_at(s.step);
-  double moved_m = s.next_moved_bound_m;
+  SinceBuild since = s.next_since_build_bound;
   timed(T ? &T->neighbors_s : nullptr, [&] {
-    // The distance itself decides whenever the bound would call for a rebuild: a rebuild comes at
-    // the step it would if the distance were measured at every step.
-    if (needs_rebuild(model, s, moved_m)) moved_m = farthest_from_build_m(s);
-    moved_m = prepare_lists(model, s, moved_m);
+    // The distances themselves decide whenever the bound would call for a rebuild: a rebuild comes
+    // at the step it would if they were measured at every step.
+    if (needs_rebuild(model, s, since)) since = since_build(s);
+    since = prepare_lists(model, s, since);
   });
   const bool release = s.step == model.settle_steps && model.release_velocity_m_s != 0;
-  timed(T ? &T->contacts_s : nullptr, [&] { evaluate_and_integrate(model, s, 0.5 * model.dt_s, release, moved_m); });
+  timed(T ? &T->contacts_s : nullptr, [&] { evaluate_and_integrate(model, s, 0.5 * model.dt_s, release, since); });
   // The block's velocity from t = 0 on, at t as in the next half step, which has it already; so
   // the wall loads at t = 0 count the block's grains as moving.
   if (release)

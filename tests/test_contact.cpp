@@ -402,35 +402,73 @@ TEST_CASE("streaming the grains from memory changes no bits", "[contact][determi
   omp_set_num_threads(before);
 }
 
-// The pass bounds how far the grains have drifted from the lists' build (the fastest grain's
-// speed times dt, step after step) rather than reading where each was built; the distance itself
-// is measured when the bound calls for a rebuild. The bound must never fall short, and the lists
-// must be rebuilt exactly at the steps the distance calls for (this heap has no moving walls).
-TEST_CASE("the lists are rebuilt at the step the grains' distance calls for, which the pass bounds", "[contact]") {
-  const Heap heap = settling_heap();
-  const Model& m = heap.model;
-  State s = heap.state();
-  initialize(m, s);
-  std::int64_t due = 0, short_bounds = 0, wrong_steps = 0;
-  double bound_sum_m = 0, distance_sum_m = 0;
-  for (int k = 1; k <= 4000; ++k) {
-    double moved2_m2 = 0;  // of the positions the next step starts from
-    for (std::size_t p = 0; p < s.size(); ++p)
-      moved2_m2 = std::max(moved2_m2, (s.x_next_m[p] - s.x_at_build_m[p]).squaredNorm());
-    const double distance_m = std::sqrt(moved2_m2);
-    short_bounds += s.next_moved_bound_m < distance_m;
-    bound_sum_m += s.next_moved_bound_m, distance_sum_m += distance_m;
-    const bool rebuild_due = 2.0 * distance_m > m.skin_m;
-    const std::int64_t builds_before = s.rebuilds;
-    step(m, s);
-    wrong_steps += (s.rebuilds > builds_before) != rebuild_due;
-    due += rebuild_due;
+// The pass bounds how far the grains have drifted from the lists' build (each grain's distance,
+// and per axis half the range of their displacements) from their speeds, step after step, rather
+// than reading where each was built; the distances themselves are measured when the bound calls
+// for a rebuild. The bounds must never fall short, and the lists must be rebuilt exactly at the
+// steps the distances call for: the heap at rest, and moving at 2 m/s along x, where the bound of
+// the half ranges runs in the grains' frame (this heap has a floor, and no moving walls).
+TEST_CASE("the lists are rebuilt at the step the grains' distances call for, which the pass bounds", "[contact]") {
+  for (const double push_m_s : {0.0, 2.0}) {
+    Heap heap = settling_heap();
+    for (Vec3& v : heap.v) v.x() += push_m_s;
+    const Model& m = heap.model;
+    State s = heap.state();
+    initialize(m, s);
+    std::int64_t due = 0, short_bounds = 0, wrong_steps = 0;
+    double bound_sum_m = 0, half_range_sum_m = 0;
+    for (int k = 1; k <= 4000; ++k) {
+      double farthest2_m2 = 0;  // of the positions the next step starts from
+      Vec3 lo = Vec3::Constant(1.0), hi = -lo;
+      for (std::size_t p = 0; p < s.size(); ++p) {
+        const Vec3 moved_m = s.x_next_m[p] - s.x_at_build_m[p];
+        farthest2_m2 = std::max(farthest2_m2, moved_m.squaredNorm());
+        lo = lo.cwiseMin(moved_m), hi = hi.cwiseMax(moved_m);
+      }
+      const double farthest_m = std::sqrt(farthest2_m2);
+      const Vec3 half_range_m = 0.5 * (hi - lo);
+      const SinceBuild& bound = s.next_since_build_bound;
+      short_bounds += bound.farthest_m < farthest_m || (bound.half_range_m.array() < half_range_m.array()).any();
+      bound_sum_m += bound.half_range_m.norm(), half_range_sum_m += half_range_m.norm();
+      const bool rebuild_due = 2.0 * half_range_m.norm() > m.skin_m || farthest_m > m.skin_m;
+      const std::int64_t builds_before = s.rebuilds;
+      step(m, s);
+      wrong_steps += (s.rebuilds > builds_before) != rebuild_due;
+      due += rebuild_due;
+    }
+    INFO("pushed " << push_m_s << " m/s: rebuilds due " << due << ", bound short " << short_bounds
+                   << " times, rebuilt at a wrong step " << wrong_steps
+                   << " times; the half ranges' bound / their norm on average " << bound_sum_m / half_range_sum_m);
+    CHECK(due > 20);
+    CHECK(short_bounds == 0);
+    CHECK(wrong_steps == 0);
   }
-  INFO("rebuilds due " << due << ", bound short " << short_bounds << " times, rebuilt at a wrong step "
-                       << wrong_steps << " times; bound / distance on average " << bound_sum_m / distance_sum_m);
-  CHECK(due > 20);
-  CHECK(short_bounds == 0);
-  CHECK(wrong_steps == 0);
+}
+
+// A pair's two grains move against each other as they would if all the grains moved by some
+// velocity more, so the grain pairs call for a rebuild when the grains' displacements spread, not
+// when they move. A cloud of the settling heap's grains, flying apart with no walls, no periodic
+// boundaries and no gravity, and the same cloud moving at 2 m/s more along x, must rebuild about
+// as often; a rule of how far the grains move (half a skin, as before session 25) would rebuild
+// the moving cloud at least every half skin of its travel, many times more.
+TEST_CASE("a cloud moving as a whole keeps its lists as long as at rest", "[contact]") {
+  Heap cloud = settling_heap();
+  cloud.model.walls.clear();
+  cloud.model.periodic = {};
+  cloud.model.gravity_m_s2 = Vec3::Zero();
+  Heap moving = cloud;
+  for (Vec3& v : moving.v) v.x() += 2.0;
+  State resting = cloud.state(), pushed = moving.state();
+  initialize(cloud.model, resting), initialize(cloud.model, pushed);
+  constexpr int kSteps = 3000;
+  for (int k = 0; k < kSteps; ++k) step(cloud.model, resting), step(cloud.model, pushed);
+  const double travel_m = 2.0 * kSteps * cloud.model.dt_s;
+  const double half_skins = travel_m / (0.5 * cloud.model.skin_m);
+  INFO("rebuilds at rest " << resting.rebuilds << ", moving " << pushed.rebuilds << "; the moving cloud travelled "
+                           << travel_m << " m, " << half_skins << " half skins");
+  CHECK(resting.rebuilds > 1);
+  CHECK(pushed.rebuilds <= resting.rebuilds + 1);
+  CHECK(half_skins > 4.0 * double(resting.rebuilds + 1));
 }
 
 // The engine evaluates touching pairs several at a time, one in each lane of a register
