@@ -419,7 +419,7 @@ TEST_CASE("the lists are rebuilt at the step the grains' distances call for, whi
     double bound_sum_m = 0, half_range_sum_m = 0;
     for (int k = 1; k <= 4000; ++k) {
       double farthest2_m2 = 0;  // of the positions the next step starts from
-      Vec3 lo = Vec3::Constant(1.0), hi = -lo;
+      Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
       for (std::size_t p = 0; p < s.size(); ++p) {
         const Vec3 moved_m = s.x_next_m[p] - s.x_at_build_m[p];
         farthest2_m2 = std::max(farthest2_m2, moved_m.squaredNorm());
