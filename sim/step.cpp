@@ -613,11 +613,10 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   // (under 1e-15 m for a position within 8 m; this allows for a km). So the pass bounds the
   // distance from the build without reading where the lists were built: a stream less per grain.
   // So, too, in the near pairs' frame: dt * |v - frame|, for how the grains move against each
-  // other; and on each axis, as the range of the grains' displacements grows by no more than the
-  // range of their velocities, which twice any frame's largest |v - frame| bounds. The bound of
-  // the half ranges is loose by up to sqrt(3) so, and the distances are measured more often (in
-  // the EX scene 4 times a build, 0.05 s of 26 s) than speeds tracked axis by axis, at every
-  // grain's integration, would need (BENCHMARKS.md, session 25).
+  // other. The same drift bounds each axis's half range of the displacements, which grows by at
+  // most half the range of the velocities on that axis. That is up to sqrt(3) loose, so the
+  // distances are measured a little more often (EX scene: 4 times a build, 0.05 s of 26 s), but
+  // the integration tracks no speeds axis by axis (BENCHMARKS.md, session 25).
   constexpr double kDriftRounding_m = 1e-12;
   s.drift_m = model.dt_s * std::sqrt(fastest.in_frame2);
   s.next_since_build_bound.farthest_m = since.farthest_m + model.dt_s * std::sqrt(fastest.speed2) + kDriftRounding_m;
