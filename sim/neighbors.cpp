@@ -137,15 +137,31 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   const ImageShifts shifts(model);
   C.near_gap_m = all ? std::numeric_limits<double>::infinity() : gap_m;
   // What pair k of grain p is now: kApart (not near), kNear, or kTouching (near, with a contact).
+  // Everything it reads is held in plain pointers and values, each thread's own: the loops store
+  // the kinds as bytes, which may alias anything, so what they read through C or s, or through a
+  // reference, they would read again at every pair (BENCHMARKS.md, session 26).
   enum : std::uint8_t { kApart, kNear, kTouching };
-  auto kind = [&](std::size_t p, std::int32_t k) -> std::uint8_t {
-    if (C.touching(k)) return kTouching;
-    const Index q = C.j[k];
-    const double reach = s.r_m[p] + s.r_m[q] + gap_m;
-    return all || shifts.separation(s.x_m[p], s.x_m[q], C.image[k]).squaredNorm() < reach * reach
-               ? kNear
-               : kApart;
+  struct Kinds {
+    const std::int32_t* near_of;
+    const ContactList::Contact* contact;
+    std::uint32_t passes;
+    const Index* j;
+    const std::uint8_t* image;
+    const Vec3* x;
+    const double* r;
+    double gap_m;
+    bool all;
+    ImageShifts shifts;
+    std::uint8_t operator()(std::size_t p, std::int32_t k) const {
+      const std::int32_t a = near_of[k];
+      if (a >= 0 && contact[a].touched_in == passes) return kTouching;  // ContactList::touching
+      const Index q = j[k];
+      const double reach = r[p] + r[q] + gap_m;
+      return all || shifts.separation(x[p], x[q], image[k]).squaredNorm() < reach * reach ? kNear : kApart;
+    }
   };
+  const Kinds kind_of{C.near_of.data(), C.contact.data(), C.passes, C.j.data(), C.image.data(), s.x_m.data(),
+                      s.r_m.data(), gap_m, all, shifts};
   Team& team = Team::current();
   const int threads = team.size();
   auto first_grain = [&](int thread) { return first_of_range(n, thread, threads); };
@@ -159,13 +175,16 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   C.near_first[0] = 0;
   team.run([&](int thread) {
     const std::size_t p0 = first_grain(thread), p1 = first_grain(thread + 1);
-    std::vector<std::uint8_t>& of = kinds[thread];  // by k - k0
-    const std::int32_t k0 = C.first[p0];
-    of.resize(std::size_t(C.first[p1] - k0));
+    const Kinds kind = kind_of;
+    const std::int32_t* first = C.first.data();
+    std::int32_t* near_first = C.near_first.data();
+    const std::int32_t k0 = first[p0];
+    kinds[thread].resize(std::size_t(first[p1] - k0));
+    std::uint8_t* of = kinds[thread].data();  // by k - k0
     std::int32_t count = 0;
     for (std::size_t p = p0; p < p1; ++p) {
-      for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) count += (of[k - k0] = kind(p, k)) != kApart;
-      C.near_first[p + 1] = count;  // within the range, for now
+      for (std::int32_t k = first[p], k1 = first[p + 1]; k < k1; ++k) count += (of[k - k0] = kind(p, k)) != kApart;
+      near_first[p + 1] = count;  // within the range, for now
     }
     before[thread + 1] = count;
     if (with_velocities) {
@@ -186,20 +205,29 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   C.near_next.resize(count), C.contact_next.resize(count);
   team.run([&](int thread) {
     const std::size_t p0 = first_grain(thread), p1 = first_grain(thread + 1);
-    const std::vector<std::uint8_t>& of = kinds[thread];
-    const std::int32_t k0 = C.first[p0];
-    std::int32_t a = std::int32_t(before[thread]);
+    // In plain pointers, as the kinds (see Kinds): the near pairs' image flags are bytes.
+    const std::uint8_t* of = kinds[thread].data();
+    const std::int32_t* first = C.first.data();
+    const Index* j = C.j.data();
+    const std::uint8_t* image = C.image.data();
+    const ContactList::Contact* contact = C.contact.data();
+    std::int32_t *near_first = C.near_first.data(), *near_of = C.near_of.data();
+    ContactList::Near* near_next = C.near_next.data();
+    ContactList::Contact* contact_next = C.contact_next.data();
+    const std::int32_t k0 = first[p0], offset = std::int32_t(before[thread]);
+    std::int32_t a = offset;
     for (std::size_t p = p0; p < p1; ++p) {
-      C.near_first[p + 1] += std::int32_t(before[thread]);
-      for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
-        if (of[k - k0] == kApart) {
-          C.near_of[k] = -1;
+      near_first[p + 1] += offset;
+      for (std::int32_t k = first[p], k1 = first[p + 1]; k < k1; ++k) {
+        const std::uint8_t kind = of[k - k0];
+        if (kind == kApart) {
+          near_of[k] = -1;
           continue;
         }
-        C.near_next[a] = {k, Index(p), C.j[k], C.image[k]};
+        near_next[a] = {k, Index(p), j[k], image[k]};
         // from the lists being replaced, before near_of moves on
-        C.contact_next[a] = of[k - k0] == kTouching ? C.contact[C.near_of[k]] : ContactList::Contact{0, Vec3::Zero()};
-        C.near_of[k] = a++;
+        contact_next[a] = kind == kTouching ? contact[near_of[k]] : ContactList::Contact{0, Vec3::Zero()};
+        near_of[k] = a++;
       }
     }
   });
@@ -407,11 +435,24 @@ void rebuild_neighbors(const Model& model, State& s) {
   std::vector<PairRecords> parts(team.size());
   team.run([&](int thread) {
     PairRecords& part = parts[thread];
+    // Plain pointers and values: the image flags are bytes, whose stores may alias anything read
+    // through s or a reference (see index_near_pairs).
+    const Vec3* x = s.x_m.data();
+    const double* r = s.r_m.data();
+    const std::int32_t* cell_first = cell_start.data();
+    const double skin_m = skin;
+    // The partners of one grain within the skin, with their image flags, in the order found: each
+    // candidate is written, and kept when within (no branch on it to mispredict: about half the
+    // candidates are), then recorded.
+    thread_local std::vector<Index> partner;
+    thread_local std::vector<std::uint8_t> partner_image;
     for (std::size_t pi = first_of_range(n, thread, team.size()), end = first_of_range(n, thread + 1, team.size());
          pi < end; ++pi) {
       const Index i = Index(pi);
-      const Vec3& xi = s.x_m[i];
+      const Vec3 xi = x[i];
+      const double ri = r[i];
       const int c[3] = {g.cell_of(xi, 0), g.cell_of(xi, 1), g.cell_of(xi, 2)};
+      std::size_t found = 0;
       // The cells of one x and y are contiguous along z (Grid::index) and z is never periodic,
       // so the three cells at each of the 9 columns are one run of grains.
       const std::int64_t z0 = std::max(c[2] - 1, 0), z1 = std::min(c[2] + 1, g.n[2] - 1);
@@ -431,21 +472,31 @@ void rebuild_neighbors(const Model& model, State& s) {
           const Vec3 shift(img[0] * g.len[0], img[1] * g.len[1], 0.0);
           const std::int64_t column = g.index(cc[0], cc[1], 0);
           // The grains are sorted by cell: a column's partners after i are its grains from i + 1 on.
-          for (std::int32_t jj = std::max(cell_start[column + z0], std::int32_t(i) + 1),
-                            end = cell_start[column + z1 + 1];
-               jj < end; ++jj) {
-            const double reach = s.r_m[i] + s.r_m[jj] + skin;
-            if ((xi - (s.x_m[jj] + shift)).squaredNorm() >= reach * reach) continue;
-            Vec3 sh = Vec3::Zero();
-            const GrainId a = s.id[i], b = s.id[jj];
-            if (pair_hist.find(std::min(a, b), std::max(a, b), sh) && a > b) sh = -sh;
-            part.i.push_back(i);
-            part.j.push_back(Index(jj));
-            part.image_x.push_back(std::int8_t(img[0]));
-            part.image_y.push_back(std::int8_t(img[1]));
-            part.shear.push_back(sh);
+          const std::int32_t j0 = std::max(cell_first[column + z0], std::int32_t(i) + 1), j1 = cell_first[column + z1 + 1];
+          if (j1 <= j0) continue;
+          if (partner.size() < found + std::size_t(j1 - j0)) {
+            partner.resize(found + std::size_t(j1 - j0)), partner_image.resize(partner.size());
+          }
+          const std::uint8_t image = ContactList::image_flags(img[0], img[1]);
+          Index* out = partner.data();
+          std::uint8_t* out_image = partner_image.data();
+          for (std::int32_t jj = j0; jj < j1; ++jj) {
+            const double reach = ri + r[jj] + skin_m;
+            out[found] = jj, out_image[found] = image;
+            found += (xi - (x[jj] + shift)).squaredNorm() < reach * reach;
           }
         }
+      for (std::size_t f = 0; f < found; ++f) {
+        const Index jj = partner[f];
+        Vec3 sh = Vec3::Zero();
+        const GrainId a = s.id[i], b = s.id[jj];
+        if (pair_hist.find(std::min(a, b), std::max(a, b), sh) && a > b) sh = -sh;
+        part.i.push_back(i);
+        part.j.push_back(jj);
+        part.image_x.push_back(std::int8_t(ContactList::image_x(partner_image[f])));
+        part.image_y.push_back(std::int8_t(ContactList::image_y(partner_image[f])));
+        part.shear.push_back(sh);
+      }
     }
   });
   PairRecords L;
