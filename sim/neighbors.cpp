@@ -125,65 +125,68 @@ Grid make_grid(const Model& model, const State& s) {
 
 // The near pairs: the touching ones, and those whose gap is now under gap_m (every pair when gap_m
 // is infinite). Each takes its contact from the near pairs it replaces: a touching pair is near in
-// both. Written into the lists kept for the next choice (ContactList::near_next) while the last
-// are read, by every thread at once: each takes a contiguous range of grains, counts its near
-// pairs, and writes them where the counts of the ranges before it put them, so the list is the
-// same whatever the thread count. Joined by one thread, the lists made the neighbour stage 1.6x
-// as long at 300,000 grains (BENCHMARKS.md, session 22).
+// both. Chosen by every thread at once, each for a contiguous range of grains, into lists of its
+// own, which then go where the counts of the ranges before it put them, so the list is the same
+// whatever the thread count; the pairs are visited once. Joined by one thread, the lists made the
+// neighbour stage 1.6x as long at 300,000 grains (BENCHMARKS.md, session 22).
 void index_near_pairs(const Model& model, State& s, double gap_m) {
   ContactList& C = s.contacts;
   const std::size_t n = s.size();
   const bool all = std::isinf(gap_m);
   const ImageShifts shifts(model);
   C.near_gap_m = all ? std::numeric_limits<double>::infinity() : gap_m;
-  // What pair k of grain p is now: kApart (not near), kNear, or kTouching (near, with a contact).
-  // Everything it reads is held in plain pointers and values, each thread's own: the loops store
-  // the kinds as bytes, which may alias anything, so what they read through C or s, or through a
-  // reference, they would read again at every pair (BENCHMARKS.md, session 26).
-  enum : std::uint8_t { kApart, kNear, kTouching };
-  struct Kinds {
-    const std::int32_t* near_of;
-    const ContactList::Contact* contact;
-    std::uint32_t passes;
-    const Index* j;
-    const std::uint8_t* image;
-    const Vec3* x;
-    const double* r;
-    double gap_m;
-    bool all;
-    ImageShifts shifts;
-    std::uint8_t operator()(std::size_t p, std::int32_t k) const {
-      const std::int32_t a = near_of[k];
-      if (a >= 0 && contact[a].touched_in == passes) return kTouching;  // ContactList::touching
-      const Index q = j[k];
-      const double reach = r[p] + r[q] + gap_m;
-      return all || shifts.separation(x[p], x[q], image[k]).squaredNorm() < reach * reach ? kNear : kApart;
-    }
-  };
-  const Kinds kind_of{C.near_of.data(), C.contact.data(), C.passes, C.j.data(), C.image.data(), s.x_m.data(),
-                      s.r_m.data(), gap_m, all, shifts};
   Team& team = Team::current();
   const int threads = team.size();
   auto first_grain = [&](int thread) { return first_of_range(n, thread, threads); };
   std::vector<std::int64_t> before(threads + 1, 0);  // near pairs in the ranges before each
-  std::vector<std::vector<std::uint8_t>> kinds(threads);  // of each of a range's pairs
   // The bounds of the grains' velocities, componentwise, in each range: the frame is their middle.
   const bool with_velocities = s.v_half_m_s.size() == n;
   std::vector<Vec3> v_lo(threads, Vec3::Constant(std::numeric_limits<double>::infinity()));
   std::vector<Vec3> v_hi(threads, -v_lo[0]);
   C.near_first.resize(n + 1);
   C.near_first[0] = 0;
+  C.chosen.resize(std::size_t(threads));
   team.run([&](int thread) {
     const std::size_t p0 = first_grain(thread), p1 = first_grain(thread + 1);
-    const Kinds kind = kind_of;
+    auto& [chosen_near, chosen_contact] = C.chosen[std::size_t(thread)];
+    // Plain pointers and values, each thread's own: the near pairs' image flags are bytes, whose
+    // stores may alias anything, so what the loop read through C or s, or through a reference, it
+    // would read again at every pair (BENCHMARKS.md, session 26).
     const std::int32_t* first = C.first.data();
-    std::int32_t* near_first = C.near_first.data();
-    const std::int32_t k0 = first[p0];
-    kinds[thread].resize(std::size_t(first[p1] - k0));
-    std::uint8_t* of = kinds[thread].data();  // by k - k0
-    std::int32_t count = 0;
+    const Index* j = C.j.data();
+    const std::uint8_t* image = C.image.data();
+    const ContactList::Contact* contact = C.contact.data();
+    const std::uint32_t passes = C.passes;
+    const Vec3* x = s.x_m.data();
+    const double* r = s.r_m.data();
+    const double gap = gap_m;
+    const bool every = all;
+    const ImageShifts image_shifts = shifts;
+    std::int32_t *near_first = C.near_first.data(), *near_of = C.near_of.data();
+    ContactList::Near* out = chosen_near.data();
+    ContactList::Contact* out_contact = chosen_contact.data();
+    std::int32_t count = 0, room = std::int32_t(chosen_near.size());
     for (std::size_t p = p0; p < p1; ++p) {
-      for (std::int32_t k = first[p], k1 = first[p + 1]; k < k1; ++k) count += (of[k - k0] = kind(p, k)) != kApart;
+      // Room for all of p's pairs: an eighth more (reserved, as resize alone would double it).
+      if (room - count < first[p + 1] - first[p]) {
+        room = count + (first[p + 1] - first[p]) + std::max(64, count / 8);
+        chosen_near.reserve(std::size_t(room)), chosen_contact.reserve(std::size_t(room));
+        chosen_near.resize(std::size_t(room)), chosen_contact.resize(std::size_t(room));
+        out = chosen_near.data(), out_contact = chosen_contact.data();
+      }
+      for (std::int32_t k = first[p], k1 = first[p + 1]; k < k1; ++k) {
+        const std::int32_t was = near_of[k];
+        const bool touching = was >= 0 && contact[was].touched_in == passes;  // ContactList::touching
+        const Index q = j[k];
+        const double reach = r[p] + r[q] + gap;
+        if (!touching && !every && image_shifts.separation(x[p], x[q], image[k]).squaredNorm() >= reach * reach) {
+          near_of[k] = -1;
+          continue;
+        }
+        out[count] = {k, Index(p), q, image[k]};
+        out_contact[count] = touching ? contact[was] : ContactList::Contact{0, Vec3::Zero()};
+        near_of[k] = count++;  // within the range, for now
+      }
       near_first[p + 1] = count;  // within the range, for now
     }
     before[thread + 1] = count;
@@ -201,37 +204,18 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   for (int thread = 0; thread < threads; ++thread) before[thread + 1] += before[thread];
   // A list that outgrows its room gets an eighth more, not the twice as much that resize would give.
   const std::size_t count = std::size_t(before[threads]);
-  if (C.near_next.capacity() < count) C.near_next.reserve(count + count / 8), C.contact_next.reserve(count + count / 8);
-  C.near_next.resize(count), C.contact_next.resize(count);
+  if (C.near.capacity() < count) C.near.reserve(count + count / 8), C.contact.reserve(count + count / 8);
+  C.near.resize(count), C.contact.resize(count);
   team.run([&](int thread) {
-    const std::size_t p0 = first_grain(thread), p1 = first_grain(thread + 1);
-    // In plain pointers, as the kinds (see Kinds): the near pairs' image flags are bytes.
-    const std::uint8_t* of = kinds[thread].data();
-    const std::int32_t* first = C.first.data();
-    const Index* j = C.j.data();
-    const std::uint8_t* image = C.image.data();
-    const ContactList::Contact* contact = C.contact.data();
+    const auto& [chosen_near, chosen_contact] = C.chosen[std::size_t(thread)];
+    const std::int32_t offset = std::int32_t(before[thread]), chosen = std::int32_t(before[thread + 1]) - offset;
+    std::copy_n(chosen_near.data(), chosen, C.near.data() + offset);
+    std::copy_n(chosen_contact.data(), chosen, C.contact.data() + offset);
+    if (offset == 0) return;
     std::int32_t *near_first = C.near_first.data(), *near_of = C.near_of.data();
-    ContactList::Near* near_next = C.near_next.data();
-    ContactList::Contact* contact_next = C.contact_next.data();
-    const std::int32_t k0 = first[p0], offset = std::int32_t(before[thread]);
-    std::int32_t a = offset;
-    for (std::size_t p = p0; p < p1; ++p) {
-      near_first[p + 1] += offset;
-      for (std::int32_t k = first[p], k1 = first[p + 1]; k < k1; ++k) {
-        const std::uint8_t kind = of[k - k0];
-        if (kind == kApart) {
-          near_of[k] = -1;
-          continue;
-        }
-        near_next[a] = {k, Index(p), j[k], image[k]};
-        // from the lists being replaced, before near_of moves on
-        contact_next[a] = kind == kTouching ? contact[near_of[k]] : ContactList::Contact{0, Vec3::Zero()};
-        near_of[k] = a++;
-      }
-    }
+    for (std::size_t p = first_grain(thread), p1 = first_grain(thread + 1); p < p1; ++p) near_first[p + 1] += offset;
+    for (std::int32_t a = offset; a < offset + chosen; ++a) near_of[C.near[a].pair] = a;
   });
-  C.near.swap(C.near_next), C.contact.swap(C.contact_next);
   s.moved_since_near_m = 0;
   ++C.choices;
 }

@@ -66,8 +66,12 @@ struct ContactList {
   };
   std::vector<Contact> contact;              // per near pair
   std::vector<std::int32_t> near_of;         // per pair: its place in near, or -1 (not near, so apart)
-  std::vector<Near> near_next;               // room for the next choice of near pairs (sim/neighbors.cpp)
-  std::vector<Contact> contact_next;
+  // Room for each thread's part of a choice of near pairs, before they join near (sim/neighbors.cpp).
+  struct Chosen {
+    std::vector<Near> near;
+    std::vector<Contact> contact;
+  };
+  std::vector<Chosen> chosen;
   std::uint32_t passes = 1;
   double near_gap_m = 0;  // near: the pairs whose gap was under this when chosen, and the touching ones
   std::int64_t choices = 0;  // of near pairs, since the state was made
