@@ -69,14 +69,11 @@ void permute(std::vector<T>& v, const std::vector<Index>& order) {
 
 // Reorders (or, with fewer indices, filters) every per-grain array: row k <- row order[k].
 // The next drift (x_next_m) is not made yet and is only resized; the earlier half step moves with
-// its grains, as the velocities at t are read from it; the sums' starts move once the pass has
-// made them.
+// its grains, as the velocities at t are read from it.
 void permute_grains(State& s, const std::vector<Index>& order) {
-  const std::size_t n = s.size();
   permute(s.x_m, order), permute(s.v_half_m_s, order), permute(s.w_half_rad_s, order);
   permute(s.v_half_prev_m_s, order), permute(s.w_half_prev_rad_s, order);
   permute(s.r_m, order), permute(s.inv_mass_kg, order), permute(s.inv_inertia_kg_m2, order), permute(s.id, order);
-  if (s.force_sum_n.size() == n) permute(s.force_sum_n, order), permute(s.torque_sum_nm, order);
   s.x_next_m.resize(order.size());
 }
 
@@ -280,11 +277,15 @@ void index_contact_lists(State& s, const PairRecords& P) {
     C.near.push_back({a, P.i[k], C.j[a], C.image[a]});
     C.contact.push_back({C.passes, P.shear[k]});
   }
-  C.local_reach = 0, C.wrapped_until = 0;
+  C.local_reach = 0, C.wrapped_until = 0, C.wrapped_from = std::int64_t(n);
   for (std::size_t p = 0; p < n; ++p)
     for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
-      if (ContactList::image_x(C.image[k]) == 0) C.local_reach = std::max<std::int64_t>(C.local_reach, C.j[k] - std::int64_t(p));
-      else C.wrapped_until = std::max<std::int64_t>(C.wrapped_until, std::int64_t(p) + 1);
+      if (ContactList::image_x(C.image[k]) == 0) {
+        C.local_reach = std::max<std::int64_t>(C.local_reach, C.j[k] - std::int64_t(p));
+      } else {
+        C.wrapped_until = std::max<std::int64_t>(C.wrapped_until, std::int64_t(p) + 1);
+        C.wrapped_from = std::min<std::int64_t>(C.wrapped_from, C.j[k]);
+      }
     }
   WallPairList& W = s.wall_pairs;
   W.force.assign(W.size(), Vec3::Zero());

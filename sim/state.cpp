@@ -47,12 +47,12 @@ std::size_t state_bytes(const State& s) {
   auto b = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
   const ContactList& C = s.contacts;
   const WallPairList& W = s.wall_pairs;
-  std::size_t chosen = 0;
-  for (const ContactList::Chosen& part : C.chosen) chosen += b(part.near) + b(part.contact);
-  return chosen + b(s.x_m) + b(s.r_m) + b(s.inv_mass_kg) + b(s.inv_inertia_kg_m2) + b(s.id) + b(s.v_half_m_s) +
+  std::size_t rooms = 0;
+  for (const ContactList::Chosen& part : C.chosen) rooms += b(part.near) + b(part.contact);
+  for (const State::SumRoom& room : s.sum_rooms) rooms += b(room.force_n) + b(room.torque_nm);
+  return rooms + b(s.x_m) + b(s.r_m) + b(s.inv_mass_kg) + b(s.inv_inertia_kg_m2) + b(s.id) + b(s.v_half_m_s) +
          b(s.w_half_rad_s) + b(s.x_next_m) + b(s.v_half_prev_m_s) + b(s.w_half_prev_rad_s) + b(s.x_at_build_m) +
-         b(s.force_sum_n) + b(s.torque_sum_nm) + b(C.first) + b(C.j) + b(C.image) + b(C.near_first) +
-         b(C.near) + b(C.contact) + b(C.near_of) +
+         b(C.first) + b(C.j) + b(C.image) + b(C.near_first) + b(C.near) + b(C.contact) + b(C.near_of) +
          b(W.p) + b(W.wall) + b(W.shear) + b(W.force) +
          b(W.touching) + b(W.start);
 }

@@ -37,9 +37,10 @@ struct ContactList {
   std::vector<Index> j;
   std::vector<std::uint8_t> image;   // the image flags of j seen from i (no kSecond)
   // How far apart a pair's grains can be in the order (the pass looks only there for pairs across
-  // two threads' ranges): j - i <= local_reach [grains] for every pair that does not cross the
-  // periodic x boundary, and no pair that does has i >= wrapped_until (0 when none does).
-  std::int64_t local_reach = 0, wrapped_until = 0;
+  // two threads' ranges, and keeps only those grains' sums at hand): j - i <= local_reach [grains]
+  // for every pair that does not cross the periodic x boundary, and no pair that does has
+  // i >= wrapped_until (0 when none does) or j < wrapped_from.
+  std::int64_t local_reach = 0, wrapped_until = 0, wrapped_from = 0;
 
   // The near pairs, which the pass tests as i (sim/neighbors.hpp), by grain (CSR), in pair order.
   // Every touching pair is near, so only the near pairs carry a contact: the pass reads and writes
@@ -191,12 +192,13 @@ struct State {
   // Sets a grain's velocity at t_s; call initialize() (sim/step.hpp) before stepping on.
   void set_velocity(Index p, const Vec3& v_m_s) { v_half_prev_m_s[p] = v_half_m_s[p] = v_m_s; }
   void set_angular_velocity(Index p, const Vec3& w_rad_s) { w_half_prev_rad_s[p] = w_half_rad_s[p] = w_rad_s; }
-  // What a grain's force and torque sum starts from when the pass reaches it: its weight and
-  // zero between passes; during a pass, the pairs that earlier grains evaluated for both add
-  // their share (step.cpp). Empty until initialize().
-  std::vector<Vec3> force_sum_n, torque_sum_nm;
-
   ThreadSplit split;  // moved after each pass towards equal busy times
+  // Room for each thread's force and torque sums in a pass (step.cpp, Pass::Sums), kept from pass
+  // to pass: the pass's scratch, neither saved nor hashed.
+  struct SumRoom {
+    std::vector<Vec3> force_n, torque_nm;
+  };
+  std::vector<SumRoom> sum_rooms;
 
   ContactList contacts;
   WallPairList wall_pairs;

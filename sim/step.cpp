@@ -4,6 +4,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <fstream>
@@ -19,14 +20,10 @@
 namespace flume {
 namespace {
 
-// What a grain's force sum starts from; the one expression, so that a sum reset between passes
-// and one reset when initialising hold the same bits.
-Vec3 weight_n(const Vec3& gravity_m_s2, double inv_mass_kg) { return gravity_m_s2 / inv_mass_kg; }
-
-// The step's one pass over the grains. Each grain starts from its sum (its weight, and what
-// earlier grains have added), adds its pairs as i and its wall contacts in list order, then
-// finishes velocity Verlet: the second half kick to t (first_kick_s: half a step, or 0 when
-// initialising), the first half kick of the next step and its drift. It reads the positions and
+// The step's one pass over the grains. Each grain starts from its sum (what earlier grains have
+// added), adds its pairs as i and its wall contacts in list order, then finishes velocity Verlet,
+// with the contacts' acceleration and gravity: the second half kick to t (first_kick_s: half a
+// step, or 0 when initialising), the first half kick of the next step and its drift. It reads the positions and
 // half-step velocities of every grain and writes its own next ones, and the records of its pairs;
 // the velocities at t are left to State::velocity_m_s.
 // The grains are taken a block at a time, in sweeps (see Block), to the same bits.
@@ -41,6 +38,10 @@ Vec3 weight_n(const Vec3& gravity_m_s2, double inv_mass_kg) { return gravity_m_s
 // pairs as j by ascending i and then the pairs as i, so the result depends neither on the thread
 // count nor on where the ranges meet. Both test only the near pairs (sim/neighbors.hpp): a pair
 // left out is apart, as its test, from either side (the exact mirror), would have found.
+//
+// Each thread keeps the force and torque sums of only the grains it is at, in a window it reuses
+// (see Sums), not one of every grain: past the cache, sums kept for every grain were read from
+// memory and written back at every pass, 96 bytes a grain.
 //
 // Everything is held as plain pointers and values, copied into each thread, so that the loops
 // keep them in registers: the stores to the records may alias anything the compiler would
@@ -109,7 +110,7 @@ struct Pass {
   const std::int32_t* near_first;
   const ContactList::Near* near;
   ContactList::Contact* contact;  // of each near pair
-  std::int64_t local_reach, wrapped_until;  // see ContactList
+  std::int64_t local_reach, wrapped_until, wrapped_from;  // see ContactList
   std::uint32_t last_pass;  // this pass is last_pass + 1
   const std::int32_t* wall_start;
   const Index* wall_p;
@@ -119,10 +120,61 @@ struct Pass {
   const WallNow* walls;
   const Vec3 *x, *vh, *wh;
   const double *r, *inv_m, *inv_i;
-  Vec3 *force_sum, *torque_sum;
   Vec3 *vh_out, *wh_out, *x_out;
   std::int64_t grains;          // in the state
   std::int64_t prefetch_ahead;  // see prefetch_partner [grains]
+
+  // A thread's sums of the contacts' forces and torques. A grain's sum opens, from zero, when the
+  // pass comes within reach of it, a block's grains and local_reach ahead, and it is done
+  // when the grain is integrated. A grain's sum takes its pairs in ascending i, and only a pair that
+  // crosses the periodic x boundary (i < wrapped_until, j >= wrapped_from) can reach it earlier:
+  // such a grain's sum starts in the far part and moves to the window when it opens, so each sum
+  // takes its terms as one kept for every grain would. The window is a power of two long, so that
+  // a grain's place in it is a mask; its start is a multiple of 4 grains, so that whole rows of
+  // them lie together (integrate_block).
+  struct Sums {
+    Vec3 *force_n = nullptr, *torque_nm = nullptr;  // the window's slots, then the far part's
+    std::int64_t base = 0, mask = 0;  // grain g's slot, while open: (g - base) & mask
+    std::int64_t far_at = 0;          // grain g's place in the far part: far_at + g
+    std::int64_t far_from = 0;        // the first grain the far part holds (the range's end: none)
+    std::int64_t open_until = 0;      // the sums of grains [the block's first, open_until) are open
+  };
+  Sums sums;
+
+  // Sets up the sums of the range [begin, end) in room: the far part holds, from zero, each grain a
+  // pair across the periodic x boundary can reach, and the window opens for what the first block
+  // and the pairs from earlier ranges reach.
+  void open_sums(std::int64_t begin, std::int64_t end, State::SumRoom& room) {
+    // Open at once: a block's grains and local_reach past them (see ContactList), the last one's too.
+    const std::int64_t most_open = std::min(end - begin, kBlock + local_reach + 1);
+    const std::int64_t slots = std::int64_t(std::bit_ceil(std::uint64_t(std::max<std::int64_t>(most_open, 4))));
+    const std::int64_t far_from = wrapped_until > 0 ? std::clamp(wrapped_from, begin, end) : end;
+    room.force_n.resize(std::size_t(slots + end - far_from)), room.torque_nm.resize(room.force_n.size());
+    sums = {room.force_n.data(), room.torque_nm.data(), begin & ~std::int64_t(3), slots - 1, slots - far_from, far_from,
+            begin};
+    for (std::int64_t g = far_from; g < end; ++g)
+      sums.force_n[sums.far_at + g].setZero(), sums.torque_nm[sums.far_at + g].setZero();
+    open_sums_until(std::min(end, begin + most_open));
+  }
+  // Opens the sums of the grains up to `to` (exclusive).
+  void open_sums_until(std::int64_t to) {
+    std::int64_t g = sums.open_until;
+    // From zero: the slots of [g, own_to) lie in at most two runs, before and after the window's end.
+    for (const std::int64_t own_to = std::min(to, sums.far_from); g < own_to;) {
+      const std::int64_t at = open_slot(g), run = std::min(own_to - g, sums.mask + 1 - at);
+      std::fill_n(sums.force_n[at].data(), 3 * run, 0.0), std::fill_n(sums.torque_nm[at].data(), 3 * run, 0.0);
+      g += run;
+    }
+    for (; g < to; ++g) {
+      sums.force_n[open_slot(g)] = sums.force_n[sums.far_at + g];
+      sums.torque_nm[open_slot(g)] = sums.torque_nm[sums.far_at + g];
+    }
+    sums.open_until = std::max(sums.open_until, to);
+  }
+  // Where grain g's sums are: g's are open (a grain of the block, or one its pairs reach locally).
+  std::int64_t open_slot(std::int64_t g) const { return (g - sums.base) & sums.mask; }
+  // The same for any grain of this range that a pair can reach, open or not yet (then far).
+  std::int64_t sum_slot(std::int64_t g) const { return g < sums.open_until ? open_slot(g) : sums.far_at + g; }
 
   // The centre of grain p minus grain q's (flags carry kSecond when p is the pair's j), and
   // whether they overlap.
@@ -298,7 +350,10 @@ struct Pass {
     Vec3 spring[N], force[N], torque[N];
     const ShareOf<typename L::V> c = lanes_law<N, true>(ks, p, q, spring);
     L::unpack(c.force_n, force), L::unpack(c.torque_nm, torque);
-    for (int l = 0; l < N; ++l) force_sum[p[l]] += force[l], torque_sum[p[l]] += torque[l];
+    for (int l = 0; l < N; ++l) {
+      const std::int64_t at = sum_slot(p[l]);
+      sums.force_n[at] += force[l], sums.torque_nm[at] += torque[l];
+    }
   }
 
   // Near pair a (i's partner q) touches at this pass, with this spring as i left it: recorded now,
@@ -316,11 +371,13 @@ struct Pass {
   // q's when q is in this range (end). In pair order, so that each sum takes its terms in the
   // order a grain-by-grain loop would: a grain's pairs as j (all from earlier grains) before its own.
   void add_share(Index p, Index q, std::int64_t end, const Share& c) const {
-    force_sum[p] += c.force_n;
-    torque_sum[p] += c.torque_nm;
+    const std::int64_t at = open_slot(p);
+    sums.force_n[at] += c.force_n;
+    sums.torque_nm[at] += c.torque_nm;
     if (for_both(q, end)) {
-      force_sum[q] -= c.force_n;
-      torque_sum[q] -= c.lever_torque_nm;
+      const std::int64_t q_at = sum_slot(q);
+      sums.force_n[q_at] -= c.force_n;
+      sums.torque_nm[q_at] -= c.lever_torque_nm;
     }
   }
 
@@ -384,8 +441,8 @@ struct Pass {
     for (int l = 0; l < N; ++l) {
       wall_shear[t[l].k] = spring[l];
       wall_force[t[l].k] = force[l];
-      force_sum[p[l]] += force[l];
-      torque_sum[p[l]] += torque[l];
+      sums.force_n[open_slot(p[l])] += force[l];
+      sums.torque_nm[open_slot(p[l])] += torque[l];
     }
   }
 
@@ -394,23 +451,24 @@ struct Pass {
   // The first pass and the release step take this general expression; an ordinary step takes
   // ordinary_kick_and_drift, two grains at a time, which gives the same bits.
   void integrate(std::int64_t p, Vec3& v_next, Vec3& w_next, Vec3& x_next, Fastest& fastest) const {
-    const Vec3 &f = force_sum[p], &tq = torque_sum[p];
-    const double h = 0.5 * dt, kick_v = h * inv_m[p], kick_w = h * inv_i[p];
-    Vec3 v = vh[p] + first_kick_s * inv_m[p] * f;
+    const Vec3 &f = sums.force_n[open_slot(p)], &tq = sums.torque_nm[open_slot(p)];
+    const double h = 0.5 * dt, kick_w = h * inv_i[p];
+    Vec3 v = vh[p] + ((first_kick_s * inv_m[p]) * f + first_kick_s * gravity);
     if (release) v.x() += release_m_s;
-    v_next = v + kick_v * f;
+    v_next = v + ((h * inv_m[p]) * f + h * gravity);
     w_next = (wh[p] + first_kick_s * inv_i[p] * tq) + kick_w * tq;
     x_next = x[p] + dt * v_next;
     fastest.take(v_next, frame_m_s);
   }
 
-  // The same for an ordinary step (see `ordinary`): its two kicks are one product added twice,
-  // and there is no release. V: Vec3 with S = double for one grain; Row2 or Row4 for several, S too.
+  // The same for an ordinary step (see `ordinary`): its two kicks are one sum added twice, and
+  // there is no release. V: Vec3 with S = double for one grain; Row2 or Row4 for several, S too.
+  // dv_gravity: half a step of gravity, dt/2 g.
   template <class V, class S>
   [[gnu::always_inline]] void ordinary_kick_and_drift(const V& vh_p, const V& wh_p, const V& x_p, const V& f, const V& tq,
-                                                      const S& kick_v, const S& kick_w, V& v_next, V& w_next,
-                                                      V& x_next) const {
-    const V dv = kick_v * f, dw = kick_w * tq;
+                                                      const S& kick_v, const S& kick_w, const V& dv_gravity, V& v_next,
+                                                      V& w_next, V& x_next) const {
+    const V dv = kick_v * f + dv_gravity, dw = kick_w * tq;
     v_next = (vh_p + dv) + dv;
     w_next = (wh_p + dw) + dw;
     x_next = x_p + dt * v_next;
@@ -421,71 +479,66 @@ struct Pass {
   // [b0, b0 + kBlock) is integrated, the next block's pairs can newly reach the grains from
   // b0 + kBlock + local_reach on: g is prefetch_ahead past the grain integrated. A block reaches its
   // partners out of order, which the hardware's prefetchers do not follow, so its tests and laws
-  // would otherwise wait for memory (BENCHMARKS.md, session 19). The sums only within this thread's
-  // range (end): only its own thread writes them, and asking for another core's lines in ownership
-  // would take them from it while it adds to them. Past the grains, or the range for the sums, it
-  // asks for the last one again. Always inlined: g++ 12 finds that a function of prefetches alone
-  // has no effect, and drops its calls.
-  [[gnu::always_inline]] void prefetch_partner(std::int64_t g, std::int64_t end) const {
-    const std::int64_t any = std::min(g, grains - 1), own = std::min(g, end - 1);
+  // would otherwise wait for memory (BENCHMARKS.md, session 19). Past the grains it asks for the
+  // last one again. Always inlined: g++ 12 finds that a function of prefetches alone has no
+  // effect, and drops its calls.
+  [[gnu::always_inline]] void prefetch_partner(std::int64_t g) const {
+    const std::int64_t any = std::min(g, grains - 1);
     __builtin_prefetch(&x[any]);
     __builtin_prefetch(&r[any]);
     __builtin_prefetch(&vh[any]);
     __builtin_prefetch(&wh[any]);
     __builtin_prefetch(&inv_m[any]);
-    __builtin_prefetch(&force_sum[own], 1);
-    __builtin_prefetch(&torque_sum[own], 1);
   }
 
-  // An ordinary step's grains from p on, R::kGrains at a time in whole registers (R: Row2 or Row4,
-  // sim/lanes.hpp), while a whole row fits before b1: their kinematics and their sums' reset, as
-  // integrate_block. Returns the first grain not taken; fastest takes their drifts' speeds.
+  // An ordinary step's grains from p on (a multiple of R::kGrains, so that their sums lie together,
+  // see Sums), R::kGrains at a time in whole registers (R: Row2 or Row4, sim/lanes.hpp), while a
+  // whole row fits before b1: their kinematics, as integrate_block. Returns the first grain not
+  // taken; fastest takes their drifts' speeds.
   template <class R, bool kStream>
-  [[gnu::always_inline]] std::int64_t ordinary_rows(std::int64_t p, std::int64_t b1, std::int64_t end,
-                                                    Fastest& fastest) const {
+  [[gnu::always_inline]] std::int64_t ordinary_rows(std::int64_t p, std::int64_t b1, Fastest& fastest) const {
     using L = typename R::Lanes;
     const L h(0.5 * dt);
-    const R weight_of_unit_mass = R::same(gravity), zero = R::same(Vec3::Zero()), frame = R::same(frame_m_s);
+    const R frame = R::same(frame_m_s), dv_gravity = R::same(0.5 * dt * gravity);
     L speed2(0.0), in_frame2(0.0);
     for (; p + R::kGrains <= b1; p += R::kGrains) {
-      if constexpr (kStream) prefetch_partner(p + prefetch_ahead, end);
+      if constexpr (kStream) prefetch_partner(p + prefetch_ahead);
       const L inv_m_p = L::load(inv_m + p), inv_i_p = L::load(inv_i + p);
       R v, w, xn;
-      ordinary_kick_and_drift(R::load(vh + p), R::load(wh + p), R::load(x + p), R::load(force_sum + p),
-                              R::load(torque_sum + p), R::spread(h * inv_m_p), R::spread(h * inv_i_p), v, w, xn);
+      const std::int64_t at = open_slot(p);
+      ordinary_kick_and_drift(R::load(vh + p), R::load(wh + p), R::load(x + p), R::load(sums.force_n + at),
+                              R::load(sums.torque_nm + at), R::spread(h * inv_m_p), R::spread(h * inv_i_p),
+                              dv_gravity, v, w, xn);
       speed2 = max(speed2, v.squared_norms()), in_frame2 = max(in_frame2, (v - frame).squared_norms());
       if constexpr (kStream) {
         v.stream(vh_out + p), w.stream(wh_out + p), xn.stream(x_out + p);
       } else {
         v.store(vh_out + p), w.store(wh_out + p), xn.store(x_out + p);
       }
-      (weight_of_unit_mass / R::spread(inv_m_p)).store(force_sum + p);  // weight_n's expression
-      zero.store(torque_sum + p);
     }
     fastest.take({largest(speed2), largest(in_frame2)});
     return p;
   }
 
-  // Integrates grains [b0, b1) of the range that ends at end, and resets their sums for the next
-  // pass; returns their fastest drifts. An ordinary step takes the grains several at a
-  // time, in whole registers: four where the build has AVX2, or two from an even grain when kStream.
-  // kStream: it then writes the next kinematics around the cache (the arrays are 16-byte aligned,
-  // see streams), which saves reading each line from memory before writing it over, and
-  // prefetches the partners of later blocks.
+  // Integrates grains [b0, b1); returns their fastest drifts. Their sums are then done. An
+  // ordinary step takes the grains several at a time, in whole registers: four from a multiple of
+  // four where the build has AVX2, or two from an even grain when kStream. kStream: it then writes
+  // the next kinematics around the cache (the arrays are 16-byte aligned, see streams), which
+  // saves reading each line from memory before writing it over, and prefetches the partners of
+  // later blocks.
   template <bool kOrdinary, bool kStream>
-  Fastest integrate_block(std::int64_t b0, std::int64_t b1, std::int64_t end) const {
+  Fastest integrate_block(std::int64_t b0, std::int64_t b1) const {
     Fastest fastest;
     auto one = [&](std::int64_t p) {
       if constexpr (kOrdinary) {
         const double h = 0.5 * dt;
-        ordinary_kick_and_drift(vh[p], wh[p], x[p], force_sum[p], torque_sum[p], h * inv_m[p], h * inv_i[p], vh_out[p],
-                                wh_out[p], x_out[p]);
+        const std::int64_t at = open_slot(p);
+        ordinary_kick_and_drift(vh[p], wh[p], x[p], sums.force_n[at], sums.torque_nm[at], h * inv_m[p], h * inv_i[p],
+                                Vec3(h * gravity), vh_out[p], wh_out[p], x_out[p]);
         fastest.take(vh_out[p], frame_m_s);
       } else {
         integrate(p, vh_out[p], wh_out[p], x_out[p], fastest);
       }
-      force_sum[p] = weight_n(gravity, inv_m[p]);  // the next pass's start
-      torque_sum[p].setZero();
     };
     std::int64_t p = b0;
     if constexpr (kOrdinary) {
@@ -493,10 +546,11 @@ struct Pass {
         if (p < b1 && p % 2 != 0) one(p++);
       } else {
 #ifdef __AVX2__
-        p = ordinary_rows<Row4, false>(p, b1, end, fastest);
+        while (p < b1 && p % 4 != 0) one(p++);
+        p = ordinary_rows<Row4, false>(p, b1, fastest);
 #endif
       }
-      p = ordinary_rows<Row2, kStream>(p, b1, end, fastest);
+      p = ordinary_rows<Row2, kStream>(p, b1, fastest);
     }
     for (; p < b1; ++p) one(p);
     return fastest;
@@ -504,26 +558,20 @@ struct Pass {
 
   // One thread's range [begin, end), a block at a time; returns its fastest drifts.
   template <bool kStream>
-  Fastest sweep(std::int64_t begin, std::int64_t end, Block& block, std::vector<CrossWrite>& cross) const {
+  Fastest sweep(std::int64_t begin, std::int64_t end, Block& block, std::vector<CrossWrite>& cross) {
     Fastest fastest;
     for (std::int64_t b0 = begin; b0 < end; b0 += kBlock) {
       const std::int64_t b1 = std::min(end, b0 + kBlock);
+      open_sums_until(std::min(end, b1 + local_reach + 1));
       find_touches(b0, b1, block);
       evaluate_touches(end, block, cross);
       wall_contacts(b0, b1, block);
-      fastest.take(ordinary ? integrate_block<true, kStream>(b0, b1, end) : integrate_block<false, false>(b0, b1, end));
+      fastest.take(ordinary ? integrate_block<true, kStream>(b0, b1) : integrate_block<false, false>(b0, b1));
     }
     if constexpr (kStream) _mm_sfence();  // the streamed stores reach memory before the threads meet
     return fastest;
   }
 };
-
-// The sums' starts between passes: each grain's weight, no torque.
-void reset_sums(const Model& model, State& s) {
-  s.force_sum_n.resize(s.size());
-  s.torque_sum_nm.assign(s.size(), Vec3::Zero());
-  for (std::size_t p = 0; p < s.size(); ++p) s.force_sum_n[p] = weight_n(model.gravity_m_s2, s.inv_mass_kg[p]);
-}
 
 // The size of the largest cache, as the kernel reports it for the first CPU [bytes]; 8 MiB where
 // it does not (the size only chooses how the pass meets memory, never what it computes).
@@ -565,7 +613,6 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     walls[k].v = w.velocity_at(s.t_s);
     walls[k].active = w.active(s.t_s);
   }
-  if (s.force_sum_n.size() != s.size()) reset_sums(model, s);
   ContactList& C = s.contacts;
   WallPairList& W = s.wall_pairs;
   if (C.passes == std::numeric_limits<std::uint32_t>::max()) {  // the count starts again before it wraps
@@ -575,11 +622,11 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release,
                     !release && first_kick_s == 0.5 * model.dt_s,
                     model.gravity_m_s2, s.frame_m_s, model.grain_grain, model.grain_wall, ImageShifts(model),
-                    C.near_first.data(), C.near.data(), C.contact.data(), C.local_reach, C.wrapped_until, C.passes,
+                    C.near_first.data(), C.near.data(), C.contact.data(), C.local_reach, C.wrapped_until, C.wrapped_from,
+                    C.passes,
                     W.start.data(), W.p.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(), s.r_m.data(),
                     s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
-                    s.force_sum_n.data(), s.torque_sum_nm.data(),
                     s.v_half_prev_m_s.data(), s.w_half_prev_rad_s.data(), s.x_next_m.data(),
                     std::int64_t(s.size()), Pass::kBlock + std::min(C.local_reach, Pass::kMostAhead)};
   const std::int64_t n = std::int64_t(s.size());
@@ -588,14 +635,16 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   const int threads = team.size();
   std::vector<double> busy_s(threads, 0.0);
   std::vector<Pass::Fastest> fastest_of(threads);
+  s.sum_rooms.resize(std::size_t(threads));
   team.run([&](int thread) {
-    const Pass pass = shared;
+    Pass pass = shared;
     const std::int64_t begin = s.split.begin(n, thread, threads), end = s.split.begin(n, thread + 1, threads);
     const double start_s = omp_get_wtime();
     // Kept from step to step: no allocation.
     thread_local std::vector<Pass::CrossWrite> cross;
     thread_local Pass::Block block;
     cross.clear();
+    pass.open_sums(begin, end, s.sum_rooms[std::size_t(thread)]);
     pass.pairs_from_earlier_ranges(begin, end, block);
     fastest_of[thread] = stream ? pass.sweep<true>(begin, end, block, cross) : pass.sweep<false>(begin, end, block, cross);
     busy_s[thread] = omp_get_wtime() - start_s;
@@ -703,7 +752,6 @@ void initialize(const Model& model, State& s, Lists lists) {
       prepare_lists(model, s, lists == Lists::keep_while_valid ? since_build(s) : SinceBuild::unknown());
   s.v_half_m_s = s.velocities_m_s();  // the forces of the initial state see its own velocities
   s.w_half_rad_s = s.angular_velocities_rad_s();
-  reset_sums(model, s);  // the model's gravity may have changed since the last pass
   evaluate_and_integrate(model, s, 0.0, false, since);  // no kick to t: the state is at t already
   wall_loads(model, s);
 }
