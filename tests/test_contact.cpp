@@ -190,9 +190,10 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
           const bool overlaps = shifts.separation(s.x_m[p], s.x_m[C.j[k]], C.image[k]).squaredNorm() < reach * reach;
           if (C.touching(k) != overlaps) ++mismatches;
           // How far apart a pair's grains are in the order, which bounds the pass's scan for pairs
-          // with earlier ranges.
-          if (ContactList::image_x(C.image[k]) == 0 ? C.j[k] - std::int64_t(p) > C.local_reach
-                                                    : std::int64_t(p) >= C.wrapped_until)
+          // with earlier ranges, and which grains' sums a pass must hold at once.
+          if (ContactList::image_x(C.image[k]) == 0
+                  ? C.j[k] - std::int64_t(p) > C.local_reach
+                  : std::int64_t(p) >= C.wrapped_until || C.j[k] < C.wrapped_from)
             ++mismatches;
           if (!C.touching(k)) continue;
           ((p < half) == (std::size_t(C.j[k]) < half) ? within : across) += 1;
@@ -443,6 +444,59 @@ TEST_CASE("the lists are rebuilt at the step the grains' distances call for, whi
     CHECK(short_bounds == 0);
     CHECK(wrong_steps == 0);
   }
+}
+
+// Every pair's share reaches both grains' sums, whichever way the pass keeps them: a thread holds
+// the sums of only the grains within reach, in a window it reuses, and a pair across the periodic
+// x boundary reaches a grain before its sum opens, through the far part (sim/step.cpp). A gas of
+// 3,072 grains, frictional and damped, in a box periodic in x and y, with no walls and no gravity,
+// so that nothing outside the grains acts on them: the pair forces cancel to the bit (mirrored
+// arithmetic), and the grains' momentum must stay as it was, to rounding, on 1 and 2 threads. A
+// share lost or counted twice would change it by a whole contact's impulse.
+TEST_CASE("a periodic gas keeps its momentum", "[contact]") {
+  const double L = 0.1;
+  Model m = bare_model(1e5, 0.5, 0.5, 0.0025, 0.003, 20);
+  m.periodic = {true, true, 0.0, L, 0.0, L};
+  m.gravity_m_s2 = Vec3::Zero();
+  std::vector<Vec3> x, v;
+  std::vector<double> r;
+  Rng rng(5);
+  for (int k = 0; k < 16 * 16 * 12; ++k) {
+    x.push_back(Vec3((k % 16 + 0.5) * L / 16, ((k / 16) % 16 + 0.5) * L / 16, 0.004 + 0.0065 * (k / 256)));
+    v.push_back(Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5));
+    r.push_back(k % 3 ? 0.003 : 0.0025);
+  }
+  const int before = omp_get_max_threads();
+  for (const int threads : {1, 2}) {
+    omp_set_num_threads(threads);
+    State s = state_of(m, x, r, v);
+    initialize(m, s);
+    auto momentum = [&s] {
+      Vec3 p_kg_m_s = Vec3::Zero();
+      double scale = 0;  // the sum of the grains' |m v|: what rounding is relative to
+      for (std::size_t g = 0; g < s.size(); ++g) {
+        const Vec3 mv = s.mass_kg(Index(g)) * s.velocity_m_s(Index(g));
+        p_kg_m_s += mv, scale += mv.norm();
+      }
+      return std::pair{p_kg_m_s, scale};
+    };
+    const auto [p0, scale] = momentum();
+    std::int64_t touching = 0;
+    for (int k = 0; k < 2000; ++k) {
+      step(m, s);
+      for (std::size_t pair = 0; pair < s.contacts.pairs(); ++pair) touching += s.contacts.touching(pair);
+    }
+    const Vec3 dp = momentum().first - p0;
+    // The window is shorter than a thread's range, so it wraps, and pairs cross the x boundary.
+    const std::size_t range = s.size() / std::size_t(threads), room = s.sum_rooms.at(0).force_n.size();
+    INFO(threads << " threads: contacts over the run " << touching << ", momentum change " << dp.transpose()
+                 << " kg m/s of " << scale << "; sums' room " << room << " of a range of " << range);
+    CHECK(touching > 100000);
+    CHECK(room < range);
+    CHECK(s.contacts.wrapped_until > 0);
+    CHECK(dp.norm() < 1e-12 * scale);
+  }
+  omp_set_num_threads(before);
 }
 
 // A pair's two grains move against each other as they would if all the grains moved by some
