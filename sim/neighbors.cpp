@@ -173,7 +173,7 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
       }
       for (std::int32_t k = first[p], k1 = first[p + 1]; k < k1; ++k) {
         const std::int32_t was = near_of[k];
-        const bool touching = was >= 0 && contact[was].touched_in == passes;  // ContactList::touching
+        const bool touching = was >= 0 && contact[was].found_touching_in(passes);  // as ContactList::touching
         const Index q = j[k];
         const double reach = r[p] + r[q] + gap;
         if (!touching && !every && image_shifts.separation(x[p], x[q], image[k]).squaredNorm() >= reach * reach) {
@@ -429,8 +429,11 @@ void rebuild_neighbors(const Model& model, State& s) {
     // The partners of one grain within the skin, with their image flags, in the order found: each
     // candidate is written, and kept when within (no branch on it to mispredict: about half the
     // candidates are), then recorded.
-    thread_local std::vector<Index> partner;
-    thread_local std::vector<std::uint8_t> partner_image;
+    struct Partner {
+      Index j;
+      std::uint8_t image;
+    };
+    thread_local std::vector<Partner> partners;
     for (std::size_t pi = first_of_range(n, thread, team.size()), end = first_of_range(n, thread + 1, team.size());
          pi < end; ++pi) {
       const Index i = Index(pi);
@@ -459,27 +462,24 @@ void rebuild_neighbors(const Model& model, State& s) {
           // The grains are sorted by cell: a column's partners after i are its grains from i + 1 on.
           const std::int32_t j0 = std::max(cell_first[column + z0], std::int32_t(i) + 1), j1 = cell_first[column + z1 + 1];
           if (j1 <= j0) continue;
-          if (partner.size() < found + std::size_t(j1 - j0)) {
-            partner.resize(found + std::size_t(j1 - j0)), partner_image.resize(partner.size());
-          }
+          if (partners.size() < found + std::size_t(j1 - j0)) partners.resize(found + std::size_t(j1 - j0));
           const std::uint8_t image = ContactList::image_flags(img[0], img[1]);
-          Index* out = partner.data();
-          std::uint8_t* out_image = partner_image.data();
+          Partner* out = partners.data();
           for (std::int32_t jj = j0; jj < j1; ++jj) {
             const double reach = ri + r[jj] + skin_m;
-            out[found] = jj, out_image[found] = image;
+            out[found] = {jj, image};
             found += (xi - (x[jj] + shift)).squaredNorm() < reach * reach;
           }
         }
       for (std::size_t f = 0; f < found; ++f) {
-        const Index jj = partner[f];
+        const auto [jj, image] = partners[f];
         Vec3 sh = Vec3::Zero();
         const GrainId a = s.id[i], b = s.id[jj];
         if (pair_hist.find(std::min(a, b), std::max(a, b), sh) && a > b) sh = -sh;
         part.i.push_back(i);
         part.j.push_back(jj);
-        part.image_x.push_back(std::int8_t(ContactList::image_x(partner_image[f])));
-        part.image_y.push_back(std::int8_t(ContactList::image_y(partner_image[f])));
+        part.image_x.push_back(std::int8_t(ContactList::image_x(image)));
+        part.image_y.push_back(std::int8_t(ContactList::image_y(image)));
         part.shear.push_back(sh);
       }
     }

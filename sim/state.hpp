@@ -64,6 +64,7 @@ struct ContactList {
     // The tangential spring of i relative to j: a touching pair's as the last pass left it; what
     // it holds for any other pair is left from an earlier contact and is never read.
     Vec3 shear_m;
+    bool found_touching_in(std::uint32_t pass) const { return touched_in == pass; }  // by pass number `pass`
   };
   std::vector<Contact> contact;              // per near pair
   std::vector<std::int32_t> near_of;         // per pair: its place in near, or -1 (not near, so apart)
@@ -78,7 +79,7 @@ struct ContactList {
   std::int64_t choices = 0;  // of near pairs, since the state was made
 
   std::size_t pairs() const { return j.size(); }
-  bool near_touching(std::size_t a) const { return contact[a].touched_in == passes; }  // near pair a, at the last pass
+  bool near_touching(std::size_t a) const { return contact[a].found_touching_in(passes); }  // near pair a, at the last pass
   bool touching(std::size_t k) const {  // pair k, at the last pass
     const std::int32_t a = near_of[k];
     return a >= 0 && near_touching(std::size_t(a));

@@ -335,7 +335,7 @@ struct Pass {
       p[l] = kAsJ ? pair.j : pair.i, q[l] = kAsJ ? pair.i : pair.j;
       // as the test found it: a few operations, not 40 bytes a pair kept
       d[l] = shifts.separation(x[p[l]], x[q[l]], kAsJ ? pair.image | ContactList::kSecond : pair.image);
-      const Vec3 record = ContactList::spring_of(c.shear_m, c.touched_in == last_pass);  // i holds it
+      const Vec3 record = ContactList::spring_of(c.shear_m, c.found_touching_in(last_pass));  // i holds it
       spring[l] = kAsJ ? Vec3(-record) : record;
     }
     const typename L::V d_lanes = L::vectors(d);
