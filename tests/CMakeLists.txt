@@ -20,10 +20,14 @@ add_test(NAME test_team_bound COMMAND test_team "each worker runs where OpenMP p
 set_tests_properties(test_team_bound PROPERTIES ENVIRONMENT "OMP_PROC_BIND=true;OMP_PLACES=threads")
 include(scene_tests.cmake)
 
-# The EX set-up against the independent LIGGGHTS runs EX and EX2 of ../shared/lab-examples:
-# 3 packing seeds, about 5 minutes each on 2 cores (tools/validate_ex; criteria in validate_ex.py).
+# The EX set-up against the independent LIGGGHTS runs EX and EX2 of ../shared/lab-examples
+# (tools/validate_ex; criteria in validate_ex.py): 10 packing seeds, about 1.5 minutes each on 2
+# cores. Where the front comes thin (P07-P09) one seed's arrival varies by about 6 % of the
+# travel time, so the mean of 3 seeds moved by some 3.5 %, and the check's 8 % per cell judged a
+# realization more than the model: a change of rounding took P09 from 6.4 % to 9.3 %. Ten seeds
+# hold the mean to about 2 % (BENCHMARKS.md, session 27).
 add_test(NAME validation_ex
-         COMMAND sh -c "rm -rf ${CMAKE_CURRENT_BINARY_DIR}/validate-ex && FLUME=$<TARGET_FILE:flume> CHECK=1 ${PROJECT_SOURCE_DIR}/tools/validate_ex 3 ${CMAKE_CURRENT_BINARY_DIR}/validate-ex"
+         COMMAND sh -c "rm -rf ${CMAKE_CURRENT_BINARY_DIR}/validate-ex && FLUME=$<TARGET_FILE:flume> CHECK=1 ${PROJECT_SOURCE_DIR}/tools/validate_ex 10 ${CMAKE_CURRENT_BINARY_DIR}/validate-ex"
          WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(validation_ex PROPERTIES LABELS validation TIMEOUT 3600)
 # Issue 4's check: EX imported and replayed with its own reference-run.toml, 3 packings, must have
