@@ -23,9 +23,9 @@ include(scene_tests.cmake)
 # The EX set-up against the independent LIGGGHTS runs EX and EX2 of ../shared/lab-examples
 # (tools/validate_ex; criteria in validate_ex.py): 10 packing seeds, about 1.5 minutes each on 2
 # cores. Where the front comes thin (P07-P09) one seed's arrival varies by about 6 % of the
-# travel time, so the mean of 3 seeds moved by some 3.5 %, and the check's 8 % per cell judged a
-# realization more than the model: a change of rounding took P09 from 6.4 % to 9.3 %. Ten seeds
-# hold the mean to about 2 % (BENCHMARKS.md, session 27).
+# travel time, so the mean of 3 seeds moves by some 3.5 %, and the check's 8 % per cell judged a
+# realization more than the model: of the same code, seeds 1-3 put P09 at 6.4 % and seeds 4-6 at
+# 8.4 %. Ten seeds hold the mean to about 2 % (BENCHMARKS.md, session 27).
 add_test(NAME validation_ex
          COMMAND sh -c "rm -rf ${CMAKE_CURRENT_BINARY_DIR}/validate-ex && FLUME=$<TARGET_FILE:flume> CHECK=1 ${PROJECT_SOURCE_DIR}/tools/validate_ex 10 ${CMAKE_CURRENT_BINARY_DIR}/validate-ex"
          WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
