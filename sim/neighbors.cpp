@@ -235,9 +235,10 @@ void update_near_pairs(const Model& model, State& s) {
   // next choice. A choice tests every listed pair once, which in the EX scene costs about three
   // passes: with 16 passes the scene chose too often, and with 64 its passes tested wider shells
   // (BENCHMARKS.md, session 23). A bed at rest, with no drift, takes the floor, a small part of
-  // the skin.
-  constexpr double kAheadPasses = 32;
-  const double gap_m = std::max(2.0 * kAheadPasses * s.drift_m, model.skin_m / 1024) + kNearRounding_m;
+  // the skin: the benchmark's bed, whose grains barely drift, tested 1.49 pairs a grain with 1/1024
+  // and 1.34 with 1/4096, which ran 3 % faster on 2 threads; 1/16384 chose too often (session 27).
+  constexpr double kAheadPasses = 32, kFloorOfSkin = 1.0 / 4096;
+  const double gap_m = std::max(2.0 * kAheadPasses * s.drift_m, kFloorOfSkin * model.skin_m) + kNearRounding_m;
   // A listed pair is at most two skins apart (needs_rebuild).
   const bool narrower = model.near_pairs_only && gap_m < 2.0 * model.skin_m;
   index_near_pairs(model, s, narrower ? gap_m : std::numeric_limits<double>::infinity());
