@@ -236,7 +236,7 @@ void update_near_pairs(const Model& model, State& s) {
   // passes: with 16 passes the scene chose too often, and with 64 its passes tested wider shells
   // (BENCHMARKS.md, session 23). A bed at rest, with no drift, takes the floor, a small part of
   // the skin: the benchmark's bed, whose grains barely drift, tested 1.49 pairs a grain with 1/1024
-  // and 1.34 with 1/4096, which ran 3 % faster on 2 threads; 1/16384 chose too often (session 27).
+  // and 1.34 with 1/4096, which ran 2-3 % faster on 2 threads; 1/16384 chose too often (session 27).
   constexpr double kAheadPasses = 32, kFloorOfSkin = 1.0 / 4096;
   const double gap_m = std::max(2.0 * kAheadPasses * s.drift_m, kFloorOfSkin * model.skin_m) + kNearRounding_m;
   // A listed pair is at most two skins apart (needs_rebuild).
