@@ -220,7 +220,6 @@ struct Row2 {
 inline Row2 operator+(const Row2& p, const Row2& q) { return {_mm_add_pd(p.a, q.a), _mm_add_pd(p.b, q.b), _mm_add_pd(p.c, q.c)}; }
 inline Row2 operator-(const Row2& p, const Row2& q) { return {_mm_sub_pd(p.a, q.a), _mm_sub_pd(p.b, q.b), _mm_sub_pd(p.c, q.c)}; }
 inline Row2 operator*(const Row2& p, const Row2& q) { return {_mm_mul_pd(p.a, q.a), _mm_mul_pd(p.b, q.b), _mm_mul_pd(p.c, q.c)}; }
-inline Row2 operator/(const Row2& p, const Row2& q) { return {_mm_div_pd(p.a, q.a), _mm_div_pd(p.b, q.b), _mm_div_pd(p.c, q.c)}; }
 inline Row2 operator*(double s, const Row2& q) { return Row2::spread(Lanes2(s)) * q; }
 
 #ifdef __AVX2__
@@ -269,9 +268,6 @@ inline Row4 operator-(const Row4& p, const Row4& q) {
 }
 inline Row4 operator*(const Row4& p, const Row4& q) {
   return {_mm256_mul_pd(p.a, q.a), _mm256_mul_pd(p.b, q.b), _mm256_mul_pd(p.c, q.c)};
-}
-inline Row4 operator/(const Row4& p, const Row4& q) {
-  return {_mm256_div_pd(p.a, q.a), _mm256_div_pd(p.b, q.b), _mm256_div_pd(p.c, q.c)};
 }
 inline Row4 operator*(double s, const Row4& q) {
   const __m256d k = _mm256_set1_pd(s);

@@ -20,13 +20,9 @@
 namespace flume {
 namespace {
 
-// What a grain's force sum starts from, component by component (an IEEE division, so several
-// grains at a time in lanes give each grain's bits).
-Vec3 weight_n(const Vec3& gravity_m_s2, double inv_mass_kg) { return gravity_m_s2 / inv_mass_kg; }
-
-// The step's one pass over the grains. Each grain starts from its sum (its weight, and what
-// earlier grains have added), adds its pairs as i and its wall contacts in list order, then
-// finishes velocity Verlet: the second half kick to t (first_kick_s: half a step, or 0 when
+// The step's one pass over the grains. Each grain starts from its sum (what earlier grains have
+// added), adds its pairs as i and its wall contacts in list order, then finishes velocity Verlet,
+// with gravity's acceleration: the second half kick to t (first_kick_s: half a step, or 0 when
 // initialising), the first half kick of the next step and its drift. It reads the positions and
 // half-step velocities of every grain and writes its own next ones, and the records of its pairs;
 // the velocities at t are left to State::velocity_m_s.
@@ -128,12 +124,12 @@ struct Pass {
   std::int64_t grains;          // in the state
   std::int64_t prefetch_ahead;  // see prefetch_partner [grains]
 
-  // A thread's force and torque sums. A grain's sum opens, from its weight and no torque, when the
-  // pass comes within reach of it, a block's grains and local_reach ahead, and it is done
-  // when the grain is integrated. A grain's sum takes its pairs in ascending i, and only a pair that
-  // crosses the periodic x boundary (i < wrapped_until, j >= wrapped_from) can reach it earlier:
-  // such a grain's sum starts in the far part and moves to the window when it opens, so each sum
-  // takes its terms as one kept for every grain would. The window is a power of two long, so that
+  // A thread's force and torque sums. A grain's sum opens, empty, when the pass comes within reach
+  // of it, a block's grains and local_reach ahead, and it is done when the grain is integrated. A
+  // grain's sum takes its pairs in ascending i, and only a pair that crosses the periodic x
+  // boundary (i < wrapped_until, j >= wrapped_from) can reach it earlier: such a grain's sum
+  // starts in the far part and moves to the window when it opens, so each sum takes its terms as
+  // one kept for every grain would. The window is a power of two long, so that
   // a grain's place in it is a mask; its start is a multiple of 4 grains, so that whole rows of
   // them lie together (integrate_block).
   struct Sums {
@@ -145,9 +141,9 @@ struct Pass {
   };
   Sums sums;
 
-  // Sets up the sums of the range [begin, end) in room: the far part holds, from their weights,
-  // the grains a pair across the periodic x boundary can reach, and the window opens for what the
-  // first block and the pairs from earlier ranges reach.
+  // Sets up the sums of the range [begin, end) in room: the far part holds, empty, the grains a
+  // pair across the periodic x boundary can reach, and the window opens for what the first block
+  // and the pairs from earlier ranges reach.
   void open_sums(std::int64_t begin, std::int64_t end, State::SumRoom& room) {
     // Open at once: a block's grains and local_reach past them (see ContactList), the last one's too.
     const std::int64_t most_open = std::min(end - begin, kBlock + local_reach + 1);
@@ -156,21 +152,15 @@ struct Pass {
     room.force_n.resize(std::size_t(slots + end - far_from)), room.torque_nm.resize(room.force_n.size());
     sums = {room.force_n.data(), room.torque_nm.data(), begin & ~std::int64_t(3), slots - 1, slots - far_from, far_from,
             begin};
-    start_sums(far_from, end - far_from, sums.far_at + far_from);
+    start_sums(end - far_from, sums.far_at + far_from);
     open_sums_until(std::min(end, begin + most_open));
   }
-  // The sums of grains [g, g + count) at slots [at, at + count): their weights, no torque; four
-  // grains at a time where the build has AVX2 (the weights are divisions, one per component).
-  void start_sums(std::int64_t g, std::int64_t count, std::int64_t at) {
-    std::int64_t k = 0;
-#ifdef __AVX2__
-    const Row4 weight_of_unit_mass = Row4::same(gravity), zero = Row4::same(Vec3::Zero());
-    for (; k + 4 <= count; k += 4) {
-      (weight_of_unit_mass / Row4::spread(Lanes4::load(inv_m + g + k))).store(sums.force_n + at + k);
-      zero.store(sums.torque_nm + at + k);
-    }
-#endif
-    for (; k < count; ++k) sums.force_n[at + k] = weight_n(gravity, inv_m[g + k]), sums.torque_nm[at + k].setZero();
+  // The sums at slots [at, at + count) start empty: the integration adds gravity as an
+  // acceleration, not as a weight in the sum, which took a division per component and grain (4 %
+  // of the samples at 10,000 grains on 1 thread; BENCHMARKS.md, session 28).
+  void start_sums(std::int64_t count, std::int64_t at) {
+    std::fill_n(sums.force_n + at, count, Vec3::Zero());
+    std::fill_n(sums.torque_nm + at, count, Vec3::Zero());
   }
   // Opens the sums of the grains up to `to` (exclusive).
   void open_sums_until(std::int64_t to) {
@@ -178,7 +168,7 @@ struct Pass {
     // The slots of [g, own_to) lie in at most two runs, before and after the window's end.
     for (const std::int64_t own_to = std::min(to, sums.far_from); g < own_to;) {
       const std::int64_t at = open_slot(g), run = std::min(own_to - g, sums.mask + 1 - at);
-      start_sums(g, run, at);
+      start_sums(run, at);
       g += run;
     }
     for (; g < to; ++g) {
@@ -469,21 +459,24 @@ struct Pass {
   void integrate(std::int64_t p, Vec3& v_next, Vec3& w_next, Vec3& x_next, Fastest& fastest) const {
     const Vec3 &f = sums.force_n[open_slot(p)], &tq = sums.torque_nm[open_slot(p)];
     const double h = 0.5 * dt, kick_v = h * inv_m[p], kick_w = h * inv_i[p];
-    Vec3 v = vh[p] + first_kick_s * inv_m[p] * f;
+    Vec3 v = vh[p] + (first_kick_s * inv_m[p] * f + first_kick_s * gravity);
     if (release) v.x() += release_m_s;
-    v_next = v + kick_v * f;
+    v_next = v + (kick_v * f + h_gravity());
     w_next = (wh[p] + first_kick_s * inv_i[p] * tq) + kick_w * tq;
     x_next = x[p] + dt * v_next;
     fastest.take(v_next, frame_m_s);
   }
 
-  // The same for an ordinary step (see `ordinary`): its two kicks are one product added twice,
-  // and there is no release. V: Vec3 with S = double for one grain; Row2 or Row4 for several, S too.
+  Vec3 h_gravity() const { return 0.5 * dt * gravity; }  // what gravity adds to a velocity in half a step
+
+  // The same for an ordinary step (see `ordinary`): its two kicks are one sum added twice, and
+  // there is no release; gravity_kick is gravity's half kick, dt/2 g. V: Vec3 with S = double for
+  // one grain; Row2 or Row4 for several, S too.
   template <class V, class S>
   [[gnu::always_inline]] void ordinary_kick_and_drift(const V& vh_p, const V& wh_p, const V& x_p, const V& f, const V& tq,
-                                                      const S& kick_v, const S& kick_w, V& v_next, V& w_next,
-                                                      V& x_next) const {
-    const V dv = kick_v * f, dw = kick_w * tq;
+                                                      const S& kick_v, const S& kick_w, const V& gravity_kick, V& v_next,
+                                                      V& w_next, V& x_next) const {
+    const V dv = kick_v * f + gravity_kick, dw = kick_w * tq;
     v_next = (vh_p + dv) + dv;
     w_next = (wh_p + dw) + dw;
     x_next = x_p + dt * v_next;
@@ -514,7 +507,7 @@ struct Pass {
   [[gnu::always_inline]] std::int64_t ordinary_rows(std::int64_t p, std::int64_t b1, Fastest& fastest) const {
     using L = typename R::Lanes;
     const L h(0.5 * dt);
-    const R frame = R::same(frame_m_s);
+    const R frame = R::same(frame_m_s), gravity_kick = R::same(h_gravity());
     L speed2(0.0), in_frame2(0.0);
     for (; p + R::kGrains <= b1; p += R::kGrains) {
       if constexpr (kStream) prefetch_partner(p + prefetch_ahead);
@@ -522,7 +515,8 @@ struct Pass {
       R v, w, xn;
       const std::int64_t at = open_slot(p);
       ordinary_kick_and_drift(R::load(vh + p), R::load(wh + p), R::load(x + p), R::load(sums.force_n + at),
-                              R::load(sums.torque_nm + at), R::spread(h * inv_m_p), R::spread(h * inv_i_p), v, w, xn);
+                              R::load(sums.torque_nm + at), R::spread(h * inv_m_p), R::spread(h * inv_i_p), gravity_kick, v, w,
+                              xn);
       speed2 = max(speed2, v.squared_norms()), in_frame2 = max(in_frame2, (v - frame).squared_norms());
       if constexpr (kStream) {
         v.stream(vh_out + p), w.stream(wh_out + p), xn.stream(x_out + p);
@@ -548,7 +542,7 @@ struct Pass {
         const double h = 0.5 * dt;
         const std::int64_t at = open_slot(p);
         ordinary_kick_and_drift(vh[p], wh[p], x[p], sums.force_n[at], sums.torque_nm[at], h * inv_m[p], h * inv_i[p],
-                                vh_out[p], wh_out[p], x_out[p]);
+                                h_gravity(), vh_out[p], wh_out[p], x_out[p]);
         fastest.take(vh_out[p], frame_m_s);
       } else {
         integrate(p, vh_out[p], wh_out[p], x_out[p], fastest);
