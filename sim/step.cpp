@@ -129,9 +129,9 @@ struct Pass {
   // grain's sum takes its pairs in ascending i, and only a pair that crosses the periodic x
   // boundary (i < wrapped_until, j >= wrapped_from) can reach it earlier: such a grain's sum
   // starts in the far part and moves to the window when it opens, so each sum takes its terms as
-  // one kept for every grain would. The window is a power of two long, so that
-  // a grain's place in it is a mask; its start is a multiple of 4 grains, so that whole rows of
-  // them lie together (integrate_block).
+  // one kept for every grain would. The window is a power of two long, so that a grain's place in
+  // it is a mask; its start is a multiple of 4 grains, so that whole rows of them lie together
+  // (integrate_block).
   struct Sums {
     Vec3 *force_n = nullptr, *torque_nm = nullptr;  // the window's slots, then the far part's
     std::int64_t base = 0, mask = 0;  // grain g's slot, while open: (g - base) & mask
@@ -461,13 +461,14 @@ struct Pass {
     const double h = 0.5 * dt, kick_v = h * inv_m[p], kick_w = h * inv_i[p];
     Vec3 v = vh[p] + (first_kick_s * inv_m[p] * f + first_kick_s * gravity);
     if (release) v.x() += release_m_s;
-    v_next = v + (kick_v * f + h_gravity());
+    v_next = v + (kick_v * f + gravity_kick_m_s());
     w_next = (wh[p] + first_kick_s * inv_i[p] * tq) + kick_w * tq;
     x_next = x[p] + dt * v_next;
     fastest.take(v_next, frame_m_s);
   }
 
-  Vec3 h_gravity() const { return 0.5 * dt * gravity; }  // what gravity adds to a velocity in half a step
+  // What gravity adds to a velocity in half a step.
+  Vec3 gravity_kick_m_s() const { return 0.5 * dt * gravity; }
 
   // The same for an ordinary step (see `ordinary`): its two kicks are one sum added twice, and
   // there is no release; gravity_kick is gravity's half kick, dt/2 g. V: Vec3 with S = double for
@@ -507,7 +508,7 @@ struct Pass {
   [[gnu::always_inline]] std::int64_t ordinary_rows(std::int64_t p, std::int64_t b1, Fastest& fastest) const {
     using L = typename R::Lanes;
     const L h(0.5 * dt);
-    const R frame = R::same(frame_m_s), gravity_kick = R::same(h_gravity());
+    const R frame = R::same(frame_m_s), gravity_kick = R::same(gravity_kick_m_s());
     L speed2(0.0), in_frame2(0.0);
     for (; p + R::kGrains <= b1; p += R::kGrains) {
       if constexpr (kStream) prefetch_partner(p + prefetch_ahead);
@@ -542,7 +543,7 @@ struct Pass {
         const double h = 0.5 * dt;
         const std::int64_t at = open_slot(p);
         ordinary_kick_and_drift(vh[p], wh[p], x[p], sums.force_n[at], sums.torque_nm[at], h * inv_m[p], h * inv_i[p],
-                                h_gravity(), vh_out[p], wh_out[p], x_out[p]);
+                                gravity_kick_m_s(), vh_out[p], wh_out[p], x_out[p]);
         fastest.take(vh_out[p], frame_m_s);
       } else {
         integrate(p, vh_out[p], wh_out[p], x_out[p], fastest);
