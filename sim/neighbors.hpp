@@ -53,13 +53,16 @@ struct ImageShifts {
   explicit ImageShifts(const Model& model);
   // The centre of this grain minus its partner's, in the image the entry names.
   Vec3 separation(const Vec3& x_self, const Vec3& x_partner, std::uint8_t flags) const {
-    const double* t = shift_[flags & ContactList::kShiftBits];
-    return Vec3((x_self.x() + t[0]) - (x_partner.x() + t[2]), (x_self.y() + t[1]) - (x_partner.y() + t[3]),
+    const double* t = rows(flags);
+    return Vec3((x_self.x() + t[0]) - (x_partner.x() + t[4]), (x_self.y() + t[1]) - (x_partner.y() + t[5]),
                 x_self.z() - x_partner.z());
   }
+  // The entry's shifts as two rows of four, {x, y, 0, 0} added to this grain and the same to the
+  // partner, for positions loaded four doubles at a time (step.cpp, find_touches).
+  const double* rows(std::uint8_t flags) const { return shift_[flags & ContactList::kShiftBits]; }
 
  private:
-  double shift_[ContactList::kShiftBits + 1][4];  // {x, y} added to this grain, {x, y} to the partner
+  alignas(32) double shift_[ContactList::kShiftBits + 1][8];
 };
 
 // The box of wall w at time t (moving walls translated).

@@ -284,17 +284,60 @@ struct Pass {
     if (block.touches.size() < std::size_t(a1 - a0) + 1) block.touches.resize(std::size_t(a1 - a0) + 1);
     std::int32_t* out = block.touches.data();
     std::int64_t count = 0;  // an index as wide as a pointer: no widening at each store
-    for (std::int32_t a = a0; a < a1; ++a) {  // one loop over the pairs: no exit to mispredict per grain
-      const ContactList::Near& pair = near[a];
-      Vec3 d;
-      double dist2;
-      // written always, kept when touching: hit holds for about one near pair in four, with no
-      // pattern, so a branch on it would often be mispredicted
-      out[count] = a;
-      count += overlap(pair.i, pair.j, pair.image, d, dist2);
-    }
+    std::int32_t a = a0;
+#ifdef __AVX__
+    for (; a + 4 <= a1; a += 4) count = touches_of_four(a, out, count);
+#endif
+    // One loop over the pairs, not one per grain: no exit to mispredict per grain.
+    for (; a < a1; ++a) count = touch_of_one(a, out, count);
     block.count = std::int32_t(count);
   }
+  // The overlap test of near pair a, written to out at count; returns the new count.
+  [[gnu::always_inline]] std::int64_t touch_of_one(std::int32_t a, std::int32_t* out, std::int64_t count) const {
+    const ContactList::Near& pair = near[a];
+    Vec3 d;
+    double dist2;
+    // written always, kept when touching: hit holds for about one near pair in four, with no
+    // pattern, so a branch on it would often be mispredicted
+    out[count] = a;
+    return count + overlap(pair.i, pair.j, pair.image, d, dist2);
+  }
+#ifdef __AVX__
+  // The overlap tests of near pairs [a, a + 4), as overlap() makes them, to the same bits: each
+  // pair's separation in one register (x y z, and a fourth lane not used), the four turned into
+  // lanes of x, y and z. Written to out from count on as find_touches writes them; returns the
+  // new count. A grain's position is read as four doubles, the next grain's x the fourth, in one
+  // load instead of three: 2 % faster on 1 thread and 3 % on 2 at 10,000 grains than the tests
+  // one by one (BENCHMARKS.md, session 28). Nothing past the last grain is read so: a pair's i is
+  // before its j, and four pairs of which a j is the last grain are tested one by one. A branch
+  // per lane for that ran 12 % slower than the tests one by one, and so did _mm256_maskload_pd.
+  [[gnu::always_inline]] std::int64_t touches_of_four(std::int32_t a, std::int32_t* out, std::int64_t count) const {
+    const ContactList::Near* pairs = near + a;
+    if (__builtin_expect(std::max(std::max(pairs[0].j, pairs[1].j), std::max(pairs[2].j, pairs[3].j)) + 1 >= grains, 0)) {
+      for (int l = 0; l < 4; ++l) count = touch_of_one(a + l, out, count);
+      return count;
+    }
+    __m256d d[4];
+    double r_i[4], r_j[4];
+    for (int l = 0; l < 4; ++l) {
+      const ContactList::Near& pair = pairs[l];
+      const double* t = shifts.rows(pair.image);
+      d[l] = _mm256_sub_pd(_mm256_add_pd(_mm256_loadu_pd(x[pair.i].data()), _mm256_load_pd(t)),
+                           _mm256_add_pd(_mm256_loadu_pd(x[pair.j].data()), _mm256_load_pd(t + 4)));
+      r_i[l] = r[pair.i], r_j[l] = r[pair.j];
+    }
+    const __m256d t0 = _mm256_unpacklo_pd(d[0], d[1]), t1 = _mm256_unpackhi_pd(d[0], d[1]);
+    const __m256d t2 = _mm256_unpacklo_pd(d[2], d[3]), t3 = _mm256_unpackhi_pd(d[2], d[3]);
+    const Lanes4 dx(_mm256_permute2f128_pd(t0, t2, 0x20)), dy(_mm256_permute2f128_pd(t1, t3, 0x20)),
+        dz(_mm256_permute2f128_pd(t0, t2, 0x31));
+    // (x^2 + y^2) + z^2, as Vec3::squaredNorm takes it; the sign of a zero component (the z lanes
+    // add +0 to each side) does not change its square.
+    const Lanes4 dist2 = (dx * dx + dy * dy) + dz * dz, reach = Lanes4::load(r_i) + Lanes4::load(r_j);
+    const int hit = _mm256_movemask_pd((dist2 < reach * reach).bits);
+    for (int l = 0; l < 4; ++l) out[count] = a + l, count += (hit >> l) & 1;  // as touch_of_one writes them
+    return count;
+  }
+#endif
 
   // The contact laws of the block's touching pairs, as their i sees them, several at a time (see
   // sim/lanes.hpp); the springs go back to the records (across ranges, to the cross writes).
