@@ -249,10 +249,9 @@ ImageShifts::ImageShifts(const Model& model) {
     const double sx = ContactList::image_x(std::uint8_t(f)) * model.periodic.x_len_m;
     const double sy = ContactList::image_y(std::uint8_t(f)) * model.periodic.y_len_m;
     const bool second = f & ContactList::kSecond;
-    const double self[4] = {second ? sx : 0.0, second ? sy : 0.0, 0.0, 0.0};
-    const double partner[4] = {second ? 0.0 : sx, second ? 0.0 : sy, 0.0, 0.0};
-    std::copy(self, self + 4, shift_[f]);
-    std::copy(partner, partner + 4, shift_[f] + 4);
+    double* t = shift_[f];
+    t[0] = second ? sx : 0.0, t[1] = second ? sy : 0.0, t[2] = t[3] = 0.0;
+    t[4] = second ? 0.0 : sx, t[5] = second ? 0.0 : sy, t[6] = t[7] = 0.0;
   }
 }
 

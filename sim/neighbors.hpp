@@ -62,7 +62,7 @@ struct ImageShifts {
   const double* rows(std::uint8_t flags) const { return shift_[flags & ContactList::kShiftBits]; }
 
  private:
-  alignas(32) double shift_[ContactList::kShiftBits + 1][8];
+  alignas(32) double shift_[ContactList::kShiftBits + 1][8];  // {x, y, 0, 0} added to this grain, then to the partner
 };
 
 // The box of wall w at time t (moving walls translated).
