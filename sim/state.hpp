@@ -120,6 +120,14 @@ struct WallLoads {
   double barrier_normal_n = 0;   // on the barrier, normal to its face (+x) [N]
   double barrier_dynamic_n = 0;  // the same from grains moving at >= 0.1 m/s (the paper's F)
 };
+// A step's wall load from one chunk of grains, on one wall: the pass sums the loads a chunk at a
+// time, each thread those of its own grains, and the chunks' sums are then added up in order
+// (sim/step.cpp).
+struct WallLoadPart {
+  std::int16_t wall;
+  Vec3 force_n;
+  double barrier_normal_n, barrier_dynamic_n;  // 0 unless wall is the barrier
+};
 
 // How the pass divides the grains among its threads (step.cpp): where each thread's range
 // begins, as a fraction of the grains, (threads + 1) from 0 to 1. It schedules only: what the
@@ -184,20 +192,21 @@ struct State {
   // The velocities at t_s. Not stored: the pass would write two more vectors per grain and step
   // for observers that read them a few times per thousand steps. The midpoint of the half steps
   // is the velocity at t to within rounding (a few units in the last place).
-  Vec3 velocity_m_s(Index p) const { return v_half_prev_m_s[p] + kick_share * (v_half_m_s[p] - v_half_prev_m_s[p]); }
-  Vec3 angular_velocity_rad_s(Index p) const {
-    return w_half_prev_rad_s[p] + kick_share * (w_half_rad_s[p] - w_half_prev_rad_s[p]);
-  }
+  Vec3 velocity_m_s(Index p) const { return at_kick_share(v_half_prev_m_s[p], v_half_m_s[p], kick_share); }
+  Vec3 angular_velocity_rad_s(Index p) const { return at_kick_share(w_half_prev_rad_s[p], w_half_rad_s[p], kick_share); }
+  // A velocity at t from those of the half steps before and after it, share of the way on.
+  static Vec3 at_kick_share(const Vec3& before, const Vec3& after, double share) { return before + share * (after - before); }
   std::vector<Vec3> velocities_m_s() const;  // of every grain
   std::vector<Vec3> angular_velocities_rad_s() const;
   // Sets a grain's velocity at t_s; call initialize() (sim/step.hpp) before stepping on.
   void set_velocity(Index p, const Vec3& v_m_s) { v_half_prev_m_s[p] = v_half_m_s[p] = v_m_s; }
   void set_angular_velocity(Index p, const Vec3& w_rad_s) { w_half_prev_rad_s[p] = w_half_rad_s[p] = w_rad_s; }
   ThreadSplit split;  // moved after each pass towards equal busy times
-  // Room for each thread's force and torque sums in a pass (step.cpp, Pass::Sums), kept from pass
-  // to pass: the pass's scratch, neither saved nor hashed.
+  // Room for each thread's force and torque sums in a pass (step.cpp, Pass::Sums), and for its
+  // chunks' wall loads, kept from pass to pass: the pass's scratch, neither saved nor hashed.
   struct SumRoom {
     std::vector<Vec3> force_n, torque_nm;
+    std::vector<WallLoadPart> wall_loads;  // of the last pass, in chunk order
   };
   std::vector<SumRoom> sum_rooms;
 

@@ -123,6 +123,8 @@ struct Pass {
   Vec3 *vh_out, *wh_out, *x_out;
   std::int64_t grains;          // in the state
   std::int64_t prefetch_ahead;  // see prefetch_partner [grains]
+  int barrier_wall;             // Model::barrier_wall
+  double kick_share;            // where the velocities at t lie between the half steps (State::kick_share)
 
   // A thread's force and torque sums. A grain's sum opens, empty, when the pass comes within reach
   // of it, a block's grains and local_reach ahead, and it is done when the grain is integrated. A
@@ -495,6 +497,67 @@ struct Pass {
     }
   }
 
+  // Grains per chunk of the wall loads (sum_wall_loads). Fixed, not the threads' ranges: the
+  // loads' bits depend on it. Small enough that a test's few hundred grains make several chunks;
+  // at 300,000 grains, adding up the chunks' sums costs a thousandth of a pass.
+  static constexpr std::int64_t kLoadChunk = 128;
+  // A thread's room for a chunk's sum of each wall, and which walls the chunk has touched.
+  struct LoadRoom {
+    std::vector<Vec3> sum_n;
+    std::vector<std::uint8_t> in_chunk;
+    std::vector<std::int16_t> touched;
+  };
+
+  // The wall loads from the chunks of grains (kLoadChunk each, from grain 0) that begin in [begin,
+  // end), in chunk order, into parts: each chunk's sum of each wall it touches, its pairs in list
+  // order. Once every thread's pass is done: a chunk may end in the next range. So the sums depend
+  // neither on the thread count nor on where the ranges meet, and each thread reads the forces it
+  // has just written. Summed by one thread after the pass, the loads were 2 % of a 2-thread step
+  // at 10,000 grains, and that thread read the other's wall pairs, which its next pass then had to
+  // fetch back; summed so, the step ran 0.8 % faster (BENCHMARKS.md, session 29).
+  void sum_wall_loads(std::int64_t begin, std::int64_t end, std::vector<WallLoadPart>& parts, LoadRoom& room) const {
+    parts.clear();
+    // The paper counts a grain as static below 0.1 m/s and leaves its load out of F.
+    constexpr double static_speed2 = 0.1 * 0.1;
+    for (std::int64_t c0 = (begin + kLoadChunk - 1) / kLoadChunk * kLoadChunk; c0 < end; c0 += kLoadChunk) {
+      // A wall's sum is carried in a local for as long as consecutive pairs are that wall's: a sum
+      // kept in memory waits at each term for the store of the one before (this halved the loads'
+      // time, BENCHMARKS.md session 17). The terms keep their order. A pair apart holds no force
+      // (wall_contacts clears it), so each pair is added without a test of whether it touches:
+      // adding +0 leaves a sum's bits as they are.
+      int wall = -1;
+      Vec3 wall_sum_n = Vec3::Zero();
+      double normal_n = 0, dynamic_n = 0;
+      for (std::int32_t k = wall_start[c0], k1 = wall_start[std::min(grains, c0 + kLoadChunk)]; k < k1; ++k) {
+        if (wall_of[k] != wall) {
+          if (wall >= 0) room.sum_n[wall] = wall_sum_n;
+          wall = wall_of[k];
+          if (!room.in_chunk[wall]) room.in_chunk[wall] = 1, room.touched.push_back(std::int16_t(wall));
+          wall_sum_n = room.sum_n[wall];
+        }
+        wall_sum_n -= wall_force[k];
+        if (wall == barrier_wall && wall_touching[k]) {
+          const double fx = -wall_force[k].x();
+          normal_n += fx;
+          if (velocity_at_t(wall_p[k]).squaredNorm() >= static_speed2) dynamic_n += fx;
+        }
+      }
+      if (wall >= 0) room.sum_n[wall] = wall_sum_n;
+      for (const std::int16_t w : room.touched) {
+        const bool barrier = w == barrier_wall;
+        parts.push_back({w, room.sum_n[w], barrier ? normal_n : 0.0, barrier ? dynamic_n : 0.0});
+        room.sum_n[w].setZero(), room.in_chunk[w] = 0;
+      }
+      room.touched.clear();
+    }
+  }
+  // Grain p's velocity at t, as State::velocity_m_s will give it after the pass.
+  Vec3 velocity_at_t(Index p) const {
+    Vec3 before = vh[p];
+    if (release) before.x() += release_m_s;
+    return State::at_kick_share(before, vh_out[p], kick_share);
+  }
+
   // Velocity Verlet for grain p from its sums: the kick to t, the block's velocity at the
   // release, the half kick to t + dt/2 and the drift to t + dt; fastest takes the drift's speed.
   // The first pass and the release step take this general expression; an ordinary step takes
@@ -680,7 +743,8 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
                     walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(), s.r_m.data(),
                     s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
                     s.v_half_prev_m_s.data(), s.w_half_prev_rad_s.data(), s.x_next_m.data(),
-                    std::int64_t(s.size()), Pass::kBlock + std::min(C.local_reach, Pass::kMostAhead)};
+                    std::int64_t(s.size()), Pass::kBlock + std::min(C.local_reach, Pass::kMostAhead),
+                    model.barrier_wall(), first_kick_s / (first_kick_s + 0.5 * model.dt_s)};
   const std::int64_t n = std::int64_t(s.size());
   const bool stream = streams(model, s);
   Team& team = Team::current();
@@ -695,6 +759,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     // Kept from step to step: no allocation.
     thread_local std::vector<Pass::CrossWrite> cross;
     thread_local Pass::Block block;
+    thread_local Pass::LoadRoom load_room;
     cross.clear();
     pass.open_sums(begin, end, s.sum_rooms[std::size_t(thread)]);
     pass.pairs_from_earlier_ranges(begin, end, block);
@@ -703,13 +768,19 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     team.barrier();
     // Every j has read the records it needed: the pairs across ranges take their new state.
     for (const Pass::CrossWrite& w : cross) pass.record(w.near, w.shear_m);
+    load_room.sum_n.resize(walls.size(), Vec3::Zero()), load_room.in_chunk.resize(walls.size(), 0);
+    pass.sum_wall_loads(begin, end, s.sum_rooms[std::size_t(thread)].wall_loads, load_room);
   });
   Pass::Fastest fastest;
   for (const Pass::Fastest& f : fastest_of) fastest.take(f);
   ++C.passes;
   s.v_half_m_s.swap(s.v_half_prev_m_s);
   s.w_half_rad_s.swap(s.w_half_prev_rad_s);
-  s.kick_share = first_kick_s / (first_kick_s + 0.5 * model.dt_s);
+  s.kick_share = shared.kick_share;
+  // The block's velocity from t = 0 on, at t as in the next half step, which has it already; so
+  // the wall loads at t = 0 count the block's grains as moving (velocity_at_t).
+  if (release)
+    for (auto& v : s.v_half_prev_m_s) v.x() += model.release_velocity_m_s;
   // No grain drifts farther than the fastest, dt * v, give or take the rounding of its position
   // (under 1e-15 m for a position within 8 m; this allows for a km). So the pass bounds the
   // distance from the build without reading where the lists were built: a stream less per grain.
@@ -726,36 +797,16 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   rebalance(s.split, n, busy_s);
 }
 
-void wall_loads(const Model& model, State& s) {
+// The wall loads of the last pass: its chunks' sums (Pass::sum_wall_loads), added up in chunk order.
+void add_up_wall_loads(const Model& model, State& s) {
   WallLoads& out = s.loads;
   out.force_n.assign(model.walls.size(), Vec3::Zero());
-  const WallPairList& L = s.wall_pairs;
-  const int barrier = model.barrier_wall();
-  // The paper counts a grain as static below 0.1 m/s and leaves its load out of F.
-  constexpr double static_speed2 = 0.1 * 0.1;
-  // The sums are carried in locals, a wall's for as long as consecutive pairs touch that wall: a
-  // sum kept in memory waits at each term for the store of the one before (this halved the loads'
-  // time, BENCHMARKS.md session 17). The terms keep their order, so the bits are those of a sum
-  // term by term.
-  int wall = -1;
-  Vec3 wall_sum_n = Vec3::Zero();
-  double normal_n = 0, dynamic_n = 0;
-  for (std::size_t k = 0; k < L.size(); ++k) {
-    if (!L.touching[k]) continue;
-    if (L.wall[k] != wall) {
-      if (wall >= 0) out.force_n[wall] = wall_sum_n;
-      wall = L.wall[k];
-      wall_sum_n = out.force_n[wall];
+  out.barrier_normal_n = out.barrier_dynamic_n = 0;
+  for (const State::SumRoom& room : s.sum_rooms)  // the threads' chunks, in order
+    for (const WallLoadPart& part : room.wall_loads) {
+      out.force_n[std::size_t(part.wall)] += part.force_n;
+      out.barrier_normal_n += part.barrier_normal_n, out.barrier_dynamic_n += part.barrier_dynamic_n;
     }
-    wall_sum_n -= L.force[k];
-    if (L.wall[k] == barrier) {
-      const double fx = -L.force[k].x();
-      normal_n += fx;
-      if (s.velocity_m_s(L.p[k]).squaredNorm() >= static_speed2) dynamic_n += fx;
-    }
-  }
-  if (wall >= 0) out.force_n[wall] = wall_sum_n;
-  out.barrier_normal_n = normal_n, out.barrier_dynamic_n = dynamic_n;
 }
 
 template <class F>
@@ -805,7 +856,7 @@ void initialize(const Model& model, State& s, Lists lists) {
   s.v_half_m_s = s.velocities_m_s();  // the forces of the initial state see its own velocities
   s.w_half_rad_s = s.angular_velocities_rad_s();
   evaluate_and_integrate(model, s, 0.0, false, since);  // no kick to t: the state is at t already
-  wall_loads(model, s);
+  add_up_wall_loads(model, s);
 }
 
 void step(const Model& model, State& s, StageTimes* T) {
@@ -821,11 +872,7 @@ void step(const Model& model, State& s, StageTimes* T) {
   });
   const bool release = s.step == model.settle_steps && model.release_velocity_m_s != 0;
   timed(T ? &T->contacts_s : nullptr, [&] { evaluate_and_integrate(model, s, 0.5 * model.dt_s, release, since); });
-  // The block's velocity from t = 0 on, at t as in the next half step, which has it already; so
-  // the wall loads at t = 0 count the block's grains as moving.
-  if (release)
-    for (auto& v : s.v_half_prev_m_s) v.x() += model.release_velocity_m_s;
-  timed(T ? &T->loads_s : nullptr, [&] { wall_loads(model, s); });
+  timed(T ? &T->loads_s : nullptr, [&] { add_up_wall_loads(model, s); });
   if (T) ++T->steps;
 }
 

@@ -1,8 +1,10 @@
 // Walls and obstacles: a settled bed must rest its whole weight on the base (and side walls),
 // and a baffle struck on a face, an edge or a corner must push back along the true normal.
 #include <catch2/catch.hpp>
+#include <omp.h>
 
 #include "sim/fill.hpp"
+#include "sim/team.hpp"
 #include "support.hpp"
 
 using namespace flume;
@@ -70,6 +72,62 @@ TEST_CASE("a settled bed between side walls: base and walls together carry the w
   INFO("weight " << bed.weight_n << " N, base " << -bed.base_n.z() << " N, walls " << -bed.walls_n.z() << " N");
   CHECK(bed.kinetic_j < 1e-7);
   CHECK(std::abs(carried - bed.weight_n) / bed.weight_n < 0.005);
+}
+
+// The wall loads are summed a chunk of grains at a time, by the thread whose range holds the
+// chunk, then added up in chunk order (sim/step.cpp). A row of 300 grains, each on the base and
+// against the barrier, one in three running into the barrier at 0.5 m/s and the others creeping
+// at 0.05 m/s: the loads must be the sums of the pairs' forces, the barrier's dynamic part must
+// count only the fast grains (the paper's 0.1 m/s), and any thread count must give the same bits.
+TEST_CASE("the wall loads sum every pair once; the barrier's dynamic part only the moving grains", "[walls][loads]") {
+  const double r = 0.0025, barrier_x = 0.1;
+  Model m = bare_model(1e5, 0.5, 0.5, r, r, 20);
+  m.walls.push_back(box_wall("base", WallRole::Base, Vec3(-1, -1, -1), Vec3(1, 3, 0)));
+  m.walls.push_back(box_wall("barrier", WallRole::Barrier, Vec3(barrier_x, -1, -1), Vec3(1, 3, 1)));
+  std::vector<Vec3> x, v;
+  const int grains = 300, fast_every = 3;
+  for (int k = 0; k < grains; ++k) {
+    x.push_back(Vec3(barrier_x - r + 1e-5, 3 * r * k, r - 1e-5));  // 10 um into both walls, 0.5 r apart
+    v.push_back(Vec3(k % fast_every ? 0.05 : 0.5, 0, 0));
+  }
+  const int before = omp_get_max_threads();
+  auto loads_on = [&](int threads) {
+    omp_set_num_threads(threads);
+    REQUIRE(Team::current().size() == threads);
+    State s = state_of(m, x, std::vector<double>(x.size(), r), v);
+    initialize(m, s);
+    for (int k = 0; k < 3; ++k) step(m, s);
+    omp_set_num_threads(before);
+    // The same sums pair by pair, in list order.
+    std::vector<Vec3> wall_n(m.walls.size(), Vec3::Zero());
+    double normal_n = 0, dynamic_n = 0;
+    int moving = 0;
+    const WallPairList& W = s.wall_pairs;
+    for (std::size_t k = 0; k < W.size(); ++k) {
+      if (!W.touching[k]) continue;
+      wall_n[std::size_t(W.wall[k])] -= W.force[k];
+      if (W.wall[k] != m.barrier_wall()) continue;
+      normal_n -= W.force[k].x();
+      if (s.velocity_m_s(W.p[k]).norm() >= 0.1) dynamic_n -= W.force[k].x(), ++moving;
+    }
+    INFO(threads << " threads: barrier " << s.loads.barrier_normal_n << " N (pairs: " << normal_n << "), dynamic "
+                 << s.loads.barrier_dynamic_n << " N (pairs: " << dynamic_n << ", " << moving << " grains)");
+    CHECK(moving == grains / fast_every);
+    CHECK(dynamic_n > 0);
+    CHECK(dynamic_n < 0.9 * normal_n);
+    CHECK(s.loads.barrier_normal_n == Approx(normal_n).epsilon(1e-12));
+    CHECK(s.loads.barrier_dynamic_n == Approx(dynamic_n).epsilon(1e-12));
+    for (std::size_t w = 0; w < m.walls.size(); ++w) {
+      CHECK(wall_n[w].norm() > 0);
+      CHECK((s.loads.force_n[w] - wall_n[w]).norm() < 1e-12 * wall_n[w].norm());
+    }
+    std::vector<double> bits{s.loads.barrier_normal_n, s.loads.barrier_dynamic_n};
+    for (const Vec3& f : s.loads.force_n) bits.insert(bits.end(), {f.x(), f.y(), f.z()});
+    return bits;
+  };
+  const std::vector<double> one = loads_on(1);
+  CHECK(same_bits(loads_on(2), one));
+  CHECK(same_bits(loads_on(3), one));
 }
 
 TEST_CASE("a baffle struck on a face, an edge and a corner", "[walls][baffle]") {
