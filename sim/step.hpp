@@ -2,7 +2,8 @@
 // One explicit step of velocity Verlet, as LIGGGHTS' nve/sphere does it: the positions move
 // by the drift the previous step prepared, the neighbour lists are rebuilt if a grain may have
 // moved too far, then one pass over the grains evaluates the contacts and integrates (second
-// half kick to t, first half kick and drift of the next step), and the wall loads are summed.
+// half kick to t, first half kick and drift of the next step) and sums the wall loads a chunk of
+// grains at a time, and the chunks' sums are added up.
 // After step() x_m and the state's velocities (State::velocity_m_s) are synchronous, at t_s.
 #include <vector>
 
@@ -13,8 +14,8 @@ namespace flume {
 
 struct StageTimes {
   double neighbors_s = 0;  // the rebuild check, and the rebuilds
-  double contacts_s = 0;   // the pass: grain and wall contacts, and the integration
-  double loads_s = 0;      // the wall loads
+  double contacts_s = 0;   // the pass: grain and wall contacts, the integration, the wall loads' chunks
+  double loads_s = 0;      // the wall loads added up from their chunks
   std::int64_t steps = 0;
   double total_s() const { return neighbors_s + contacts_s + loads_s; }
 };
