@@ -1,5 +1,6 @@
-// Walls and obstacles: a settled bed must rest its whole weight on the base (and side walls),
-// and a baffle struck on a face, an edge or a corner must push back along the true normal.
+// Walls and obstacles: a settled bed must rest its whole weight on the base (and side walls), the
+// wall loads must sum each grain's contact once, and a baffle struck on a face, an edge or a
+// corner must push back along the true normal.
 #include <catch2/catch.hpp>
 #include <omp.h>
 
