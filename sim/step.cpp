@@ -499,7 +499,7 @@ struct Pass {
 
   // Grains per chunk of the wall loads (sum_wall_loads). Fixed, not the threads' ranges: the
   // loads' bits depend on it. Small enough that a test's few hundred grains make several chunks;
-  // at 300,000 grains, adding up the chunks' sums costs a thousandth of a pass.
+  // at 300,000 grains, adding up the chunks' sums took 0.3 % of the benchmark's time (session 29).
   static constexpr std::int64_t kLoadChunk = 128;
   // A thread's room for a chunk's sum of each wall, and which walls the chunk has touched.
   struct LoadRoom {
