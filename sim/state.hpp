@@ -202,11 +202,17 @@ struct State {
   void set_velocity(Index p, const Vec3& v_m_s) { v_half_prev_m_s[p] = v_half_m_s[p] = v_m_s; }
   void set_angular_velocity(Index p, const Vec3& w_rad_s) { w_half_prev_rad_s[p] = w_half_rad_s[p] = w_rad_s; }
   ThreadSplit split;  // moved after each pass towards equal busy times
-  // Room for each thread's force and torque sums in a pass (step.cpp, Pass::Sums), and for its
-  // chunks' wall loads, kept from pass to pass: the pass's scratch, neither saved nor hashed.
+  // Room for each thread's force and torque sums in a pass (step.cpp, Pass::Sums), for its
+  // chunks' wall loads, and for the shares it passes to later threads' grains, kept from pass to
+  // pass: the pass's scratch, neither saved nor hashed.
   struct SumRoom {
     std::vector<Vec3> force_n, torque_nm;
     std::vector<WallLoadPart> wall_loads;  // of the last pass, in chunk order
+    struct WrappedShare {                  // a touching pair across the periodic x boundary, as its i evaluated it
+      Index j;                             // in a later thread's range
+      Vec3 force_n, lever_torque_nm;       // j's share is their negatives
+    };
+    std::vector<WrappedShare> wrapped_shares;  // in pair order
   };
   std::vector<SumRoom> sum_rooms;
 

@@ -39,6 +39,13 @@ namespace {
 // count nor on where the ranges meet. Both test only the near pairs (sim/neighbors.hpp): a pair
 // left out is apart, as its test, from either side (the exact mirror), would have found.
 //
+// Except, where the ranges allow it (takes_wrapped_shares), for the pairs across the periodic x
+// boundary: their i, at the start of the first range, reaches them early in its pass, and their
+// j, at the end of the last, late in its. So i evaluates such a pair for both, as a pair within
+// its range, and passes j's share to j's thread (State::SumRoom::wrapped_shares), which adds it,
+// before any other term, when its pass comes near j. Their j's thread then does not read i's
+// lines at all: on 2 threads at 10,000 grains, the pass ran 1-3 % faster (BENCHMARKS.md, session 30).
+//
 // Each thread keeps the force and torque sums of only the grains it is at, in a window it reuses
 // (see Sums), not one of every grain: past the cache, sums kept for every grain were read from
 // memory and written back at every pass, 96 bytes a grain.
@@ -143,6 +150,78 @@ struct Pass {
   };
   Sums sums;
 
+  // The pairs across the periodic x boundary (see the top): this thread's number, its team, and
+  // every thread's room, for the shares it passes on and those it takes.
+  int thread = 0;
+  Team* team = nullptr;
+  State::SumRoom* rooms = nullptr;
+  bool takes_wrapped = false;    // this range takes those shares from earlier ranges (takes_wrapped_shares)
+  bool wrapped_pending = false;  // and has yet to (take_wrapped_shares)
+  bool passed_on = false;        // this thread has passed on all of its own (Team::mark)
+  std::int64_t passed_on_at = 0;  // which it has once its grains before this one are done
+
+  // Whether the range [begin, end), not the first, takes the shares of its pairs across the
+  // periodic x boundary from their i's threads (wrapped_shares) rather than its scan of those i:
+  // where those i lie before the i of its other pairs with earlier ranges (local_reach before
+  // begin), so that their shares come first in each j's sum, and the range holds such j.
+  bool takes_wrapped_shares(std::int64_t begin, std::int64_t end) const {
+    return begin > 0 && wrapped_until > 0 && std::min(begin, wrapped_until) < begin - local_reach &&
+           std::max(wrapped_from, begin) < end;
+  }
+  // Sets this thread up for the pairs across the periodic x boundary, at the start of its pass on
+  // [begin, end), and takes the shares passed on to it there if its scan reaches their grains.
+  void start_wrapped_shares(int thread_number, Team& the_team, State::SumRoom* all_rooms, std::int64_t begin,
+                            std::int64_t end) {
+    thread = thread_number, team = &the_team, rooms = all_rooms;
+    rooms[thread].wrapped_shares.clear();
+    takes_wrapped = wrapped_pending = takes_wrapped_shares(begin, end);
+    passed_on = false;
+    passed_on_at = std::clamp(wrapped_until, begin, end);
+    pass_on_wrapped_shares_after(begin);  // none of its grains can pass one on
+    take_wrapped_shares(begin - 1 + local_reach, begin, end);
+  }
+  // The shares of the block's touching pairs with later ranges that may cross the periodic x
+  // boundary, kept for their j's threads: each such pair's law again, one at a time, from the
+  // record that evaluate_touches read (a pair across ranges is recorded after the threads meet),
+  // so to the same bits. Apart from the laws' loop: with a branch there for these few pairs,
+  // every block's laws ran 6-8 % slower, on one thread too (BENCHMARKS.md, session 30).
+  [[gnu::noinline]] void keep_wrapped_shares(std::int64_t end, const Block& block) const {
+    for (std::int32_t n = 0; n < block.count; ++n) {
+      const std::int32_t a = block.touches[std::size_t(n)];
+      if (for_both(near[a].j, end) || near[a].i >= wrapped_until) continue;
+      Index p[1], q[1];
+      Vec3 spring[1];
+      const Share c = lanes_law<1, false>(&a, p, q, spring);
+      rooms[thread].wrapped_shares.push_back({q[0], c.force_n, c.lever_torque_nm});
+    }
+  }
+  // The shares for later ranges are all passed on once the grains before `done` are.
+  void pass_on_wrapped_shares_after(std::int64_t done) {
+    if (!passed_on && done >= passed_on_at) pass_on_wrapped_shares();
+  }
+  [[gnu::noinline]] void pass_on_wrapped_shares() {
+    passed_on = true;
+    team->mark(thread);
+  }
+  // Adds to this range's sums the shares that earlier threads passed on for its grains, when a term
+  // may next reach one of them (a grain up to reach_to): they come first in those sums, by
+  // ascending i, as the scan of those i would have added them.
+  void take_wrapped_shares(std::int64_t reach_to, std::int64_t begin, std::int64_t end) {
+    if (wrapped_pending && reach_to >= sums.far_from) take_wrapped_shares_now(begin, end);
+  }
+  [[gnu::noinline]] void take_wrapped_shares_now(std::int64_t begin, std::int64_t end) {
+    wrapped_pending = false;
+    for (int earlier = 0; earlier < thread; ++earlier) {
+      team->wait_for(earlier);
+      for (const State::SumRoom::WrappedShare& share : rooms[earlier].wrapped_shares) {
+        if (share.j < begin || share.j >= end) continue;
+        const std::int64_t at = sum_slot(share.j);
+        sums.force_n[at] -= share.force_n;
+        sums.torque_nm[at] -= share.lever_torque_nm;
+      }
+    }
+  }
+
   // Sets up the sums of the range [begin, end) in room: the far part holds, empty, the grains a
   // pair across the periodic x boundary can reach, and the window opens for what the first block
   // and the pairs from earlier ranges reach.
@@ -244,17 +323,18 @@ struct Pass {
 
   // Adds to the sums of this range's grains [begin, end) their pairs with grains of earlier ranges,
   // as j. Such a pair's i lies within local_reach before begin, or before wrapped_until if the pair
-  // crosses the periodic x boundary (see ContactList), so only the near pairs of those grains are
-  // looked at: in one flat loop, as find_touches does, in ascending i, which is the order in which
-  // each j's sum takes them. Then the touching ones' laws, in lanes, for j. Out of line: inlined,
-  // its own instances of the laws made the sweep 6 % slower, on one thread too, which never scans
+  // crosses the periodic x boundary (see ContactList; none of these where the range takes their
+  // shares instead, takes_wrapped), so only the near pairs of those grains are looked at: in one
+  // flat loop, as find_touches does, in ascending i, which is the order in which each j's sum
+  // takes them. Then the touching ones' laws, in lanes, for j. Out of line: inlined, its own
+  // instances of the laws made the sweep 6 % slower, on one thread too, which never scans
   // (BENCHMARKS.md, session 20).
   [[gnu::noinline]] void pairs_from_earlier_ranges(std::int64_t begin, std::int64_t end, Block& block) const {
     if (begin == 0) return;  // the first range (the only one on one thread) has none: no scan
     const std::int64_t local_from = std::max<std::int64_t>(0, begin - local_reach);
     const std::int64_t wrapped_to = std::min(begin, wrapped_until);
-    const bool one = wrapped_to >= local_from;  // the two stretches of i meet
-    const std::int64_t stretches[2][2] = {{0, one ? begin : wrapped_to}, {one ? begin : local_from, begin}};
+    const bool one = wrapped_to >= local_from;  // the two stretches of i meet (then takes_wrapped is false)
+    const std::int64_t stretches[2][2] = {{0, one ? begin : takes_wrapped ? 0 : wrapped_to}, {one ? begin : local_from, begin}};
     std::int32_t count = 0;
     for (const auto& [from, to] : stretches) {
       const std::int32_t a0 = near_first[from], a1 = near_first[to];
@@ -678,8 +758,11 @@ struct Pass {
     for (std::int64_t b0 = begin; b0 < end; b0 += kBlock) {
       const std::int64_t b1 = std::min(end, b0 + kBlock);
       open_sums_until(std::min(end, b1 + local_reach + 1));
+      take_wrapped_shares(b1 - 1 + local_reach, begin, end);  // the block's pairs reach no farther
       find_touches(b0, b1, block);
       evaluate_touches(end, block, cross);
+      if (b0 < wrapped_until && end < grains) keep_wrapped_shares(end, block);  // later ranges may take some
+      pass_on_wrapped_shares_after(b1);
       wall_contacts(b0, b1, block);
       fastest.take(ordinary ? integrate_block<true, kStream>(b0, b1) : integrate_block<false, false>(b0, b1));
     }
@@ -762,6 +845,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     thread_local Pass::LoadRoom load_room;
     cross.clear();
     pass.open_sums(begin, end, s.sum_rooms[std::size_t(thread)]);
+    pass.start_wrapped_shares(thread, team, s.sum_rooms.data(), begin, end);
     pass.pairs_from_earlier_ranges(begin, end, block);
     fastest_of[thread] = stream ? pass.sweep<true>(begin, end, block, cross) : pass.sweep<false>(begin, end, block, cross);
     busy_s[thread] = omp_get_wtime() - start_s;

@@ -52,7 +52,8 @@ Team::Team(int threads)
     : threads_(threads < 1 ? 1 : threads),
       // More threads than processors (as the CPU mask allows): a spinning thread would hold a core
       // that the one it waits for needs.
-      spin_rounds_(threads_ > omp_get_num_procs() ? 0 : kSpinRounds) {
+      spin_rounds_(threads_ > omp_get_num_procs() ? 0 : kSpinRounds),
+      marks_(std::size_t(threads_)) {
   if (threads_ == 1) return;
   workers_.resize(threads_ - 1);
   auto start = [this](int thread) { workers_[thread - 1] = std::thread([this, thread] { work(thread); }); };
@@ -106,6 +107,21 @@ void Team::barrier() {
   } else {
     wait_while(barriers_, round, spin_rounds_);
   }
+}
+
+// A job's number is jobs_ as the job started it; it stays so until the job has ended.
+void Team::mark(int thread) {
+  if (threads_ == 1) return;
+  std::atomic<std::uint32_t>& job = marks_[std::size_t(thread)].job;
+  job.store(jobs_.load(std::memory_order_relaxed), std::memory_order_release);
+  job.notify_all();
+}
+
+void Team::wait_for(int thread) {
+  if (threads_ == 1) return;
+  const std::uint32_t now = jobs_.load(std::memory_order_relaxed);
+  const std::atomic<std::uint32_t>& job = marks_[std::size_t(thread)].job;
+  for (std::uint32_t seen; (seen = job.load(std::memory_order_acquire)) != now;) wait_while(job, seen, spin_rounds_);
 }
 
 }  // namespace flume

@@ -49,6 +49,13 @@ class Team {
   // then visible to all.
   void barrier();
 
+  // Within run: `thread` says it has come to a point of the job that another thread may wait
+  // for (wait_for, which then sees what it wrote before). Each thread marks once a job, and a
+  // mark counts for its job only. No deadlock as long as a thread waits only for threads that
+  // do not, in turn, wait for it before marking.
+  void mark(int thread);
+  void wait_for(int thread);
+
  private:
   void dispatch(void (*job)(void*, int) noexcept, void* context);
   void work(int thread);
@@ -63,6 +70,10 @@ class Team {
   alignas(64) std::atomic<int> running_{0};         // workers not yet done with the job
   alignas(64) std::atomic<int> arrived_{0};         // threads at the barrier
   alignas(64) std::atomic<std::uint32_t> barriers_{0};  // passed so far
+  struct alignas(64) Mark {
+    std::atomic<std::uint32_t> job{0};  // the last job in which the thread marked
+  };
+  std::vector<Mark> marks_;  // per thread
   std::vector<std::thread> workers_;
 };
 

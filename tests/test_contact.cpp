@@ -174,13 +174,20 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
     State s = heap.state();
     initialize(m, s);
     std::int64_t within = 0, across = 0, periodic = 0, mismatches = 0, with_spring = 0, unscanned = 0,
-                 one_stretch = 0;
+                 one_stretch = 0, taken = 0;
     for (int k = 1; k <= 6000; ++k) {
       if (lopsided) s.split.start_fraction = {0.0, k % 3 ? 0.08 : 0.9, 1.0};
       const std::size_t half = std::size_t(s.split.begin(std::int64_t(s.size()), 1, threads));  // where the ranges meet
       step(m, s);
-      if (!check_lists || k % 200 != 0) continue;
       const ContactList& C = s.contacts;
+      // The shares of pairs across the periodic x boundary that the first range passed on and the
+      // second took (step.cpp, Pass::takes_wrapped_shares), rather than its scan of their i: where
+      // those i lie before the local_reach before the second range, which holds their j.
+      const std::int64_t begin = std::int64_t(half), n = std::int64_t(s.size());
+      if (threads == 2 && C.wrapped_until > 0 && std::min(begin, C.wrapped_until) < begin - C.local_reach &&
+          std::max(C.wrapped_from, begin) < n)
+        for (const auto& share : s.sum_rooms[0].wrapped_shares) taken += share.j >= begin;
+      if (!check_lists || k % 200 != 0) continue;
       const ImageShifts shifts(m);
       for (std::size_t p = 0; p < s.size(); ++p) {
         for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
@@ -213,7 +220,8 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
     INFO(threads << " threads: touching pairs seen within a range " << within << ", across " << across
                  << ", through the periodic boundary " << periodic << ", with a spring " << with_spring
                  << ", grains the scan for pairs with earlier ranges passes over " << unscanned
-                 << ", checks at which it takes them in one stretch " << one_stretch);
+                 << ", checks at which it takes them in one stretch " << one_stretch
+                 << ", shares across the periodic boundary passed on to the second range " << taken);
     if (check_lists) {
       CHECK(mismatches == 0);
       CHECK(within > 100);
@@ -222,6 +230,7 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
       CHECK(with_spring > 100);
       CHECK(unscanned > 0);
       CHECK(one_stretch > 0);
+      if (lopsided) CHECK(taken > 100);  // an even split of this heap takes its scan in one stretch
     }
     return state_hash(s);
   };

@@ -1,6 +1,6 @@
 // The threads that share the engine's passes (sim/team.hpp): a job runs once on each thread and
-// is done when run returns, a barrier lets no thread past before all have come, and the team
-// follows OpenMP's thread count.
+// is done when run returns, a barrier lets no thread past before all have come, a wait for a
+// thread's mark sees what it wrote before, and the team follows OpenMP's thread count.
 #include <catch2/catch.hpp>
 #include <omp.h>
 #include <sched.h>
@@ -58,6 +58,31 @@ TEST_CASE("a team's barrier lets no thread past before every thread has come", "
     INFO(threads << " threads, " << kRounds << " rounds");
     CHECK(early == 0);
     for (int t = 0; t < threads; ++t) CHECK(arrived[t] == kRounds);
+  }
+}
+
+// A thread waits for another's mark (as the pass's last range waits for the shares the first
+// passes on): it must see what the other wrote before marking, and a mark of an earlier job must
+// not count.
+TEST_CASE("a thread that waits for another's mark sees what it wrote before", "[team]") {
+  for (int threads : {2, 3}) {  // 3: more threads than this machine's cores, which then sleep
+    Team team(threads);
+    std::vector<int> written(threads, 0);  // plain ints: only the mark orders them
+    std::atomic<int> stale{0};             // a waiter that saw a value of an earlier job
+    for (int job = 1; job <= 2000; ++job) {
+      team.run([&](int thread) {
+        // The later threads wait for every earlier one, which marks late in odd jobs.
+        if (thread == 0 && job % 2) std::this_thread::sleep_for(std::chrono::microseconds(50));
+        written[thread] = job;
+        team.mark(thread);
+        for (int earlier = 0; earlier < thread; ++earlier) {
+          team.wait_for(earlier);
+          stale += written[earlier] != job;
+        }
+      });
+    }
+    INFO(threads << " threads");
+    CHECK(stale == 0);
   }
 }
 
