@@ -39,12 +39,13 @@ namespace {
 // count nor on where the ranges meet. Both test only the near pairs (sim/neighbors.hpp): a pair
 // left out is apart, as its test, from either side (the exact mirror), would have found.
 //
-// Except, where the ranges allow it (takes_wrapped_shares), for the pairs across the periodic x
-// boundary: their i, at the start of the first range, reaches them early in its pass, and their
-// j, at the end of the last, late in its. So i evaluates such a pair for both, as a pair within
-// its range, and passes j's share to j's thread (State::SumRoom::wrapped_shares), which adds it,
-// before any other term, when its pass comes near j. Their j's thread then does not read i's
-// lines at all: on 2 threads at 10,000 grains, the pass ran 1-3 % faster (BENCHMARKS.md, session 30).
+// Except, where the ranges allow it (takes_wrapped_shares, sim/step.hpp), for the pairs across
+// the periodic x boundary: their i, at the start of the first range, reaches them early in its
+// pass, and their j, at the end of the last, late in its. So i evaluates such a pair for both, as
+// a pair within its range, and passes j's share to j's thread (State::SumRoom::wrapped_shares),
+// which adds it, before any other term, when its pass comes near j. Their j's thread then does
+// not read i's lines at all: on 2 threads at 10,000 grains, the pass ran 1-3 % faster
+// (BENCHMARKS.md, session 30).
 //
 // Each thread keeps the force and torque sums of only the grains it is at, in a window it reuses
 // (see Sums), not one of every grain: past the cache, sums kept for every grain were read from
@@ -155,26 +156,19 @@ struct Pass {
   int thread = 0;
   Team* team = nullptr;
   State::SumRoom* rooms = nullptr;
-  bool takes_wrapped = false;    // this range takes those shares from earlier ranges (takes_wrapped_shares)
+  bool takes_wrapped = false;    // this range takes those shares from earlier ranges (flume::takes_wrapped_shares)
   bool wrapped_pending = false;  // and has yet to (take_wrapped_shares)
   bool passed_on = false;        // this thread has passed on all of its own (Team::mark)
   std::int64_t passed_on_at = 0;  // which it has once its grains before this one are done
 
-  // Whether the range [begin, end), not the first, takes the shares of its pairs across the
-  // periodic x boundary from their i's threads (wrapped_shares) rather than its scan of those i:
-  // where those i lie before the i of its other pairs with earlier ranges (local_reach before
-  // begin), so that their shares come first in each j's sum, and the range holds such j.
-  bool takes_wrapped_shares(std::int64_t begin, std::int64_t end) const {
-    return begin > 0 && wrapped_until > 0 && std::min(begin, wrapped_until) < begin - local_reach &&
-           std::max(wrapped_from, begin) < end;
-  }
   // Sets this thread up for the pairs across the periodic x boundary, at the start of its pass on
-  // [begin, end), and takes the shares passed on to it there if its scan reaches their grains.
-  void start_wrapped_shares(int thread_number, Team& the_team, State::SumRoom* all_rooms, std::int64_t begin,
-                            std::int64_t end) {
+  // [begin, end) (takes: whether it takes their shares, flume::takes_wrapped_shares), and takes
+  // the shares passed on to it there if its scan reaches their grains.
+  void start_wrapped_shares(int thread_number, Team& the_team, State::SumRoom* all_rooms, bool takes,
+                            std::int64_t begin, std::int64_t end) {
     thread = thread_number, team = &the_team, rooms = all_rooms;
     rooms[thread].wrapped_shares.clear();
-    takes_wrapped = wrapped_pending = takes_wrapped_shares(begin, end);
+    takes_wrapped = wrapped_pending = takes;
     passed_on = false;
     passed_on_at = std::clamp(wrapped_until, begin, end);
     pass_on_wrapped_shares_after(begin);  // none of its grains can pass one on
@@ -845,7 +839,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     thread_local Pass::LoadRoom load_room;
     cross.clear();
     pass.open_sums(begin, end, s.sum_rooms[std::size_t(thread)]);
-    pass.start_wrapped_shares(thread, team, s.sum_rooms.data(), begin, end);
+    pass.start_wrapped_shares(thread, team, s.sum_rooms.data(), takes_wrapped_shares(C, begin, end), begin, end);
     pass.pairs_from_earlier_ranges(begin, end, block);
     fastest_of[thread] = stream ? pass.sweep<true>(begin, end, block, cross) : pass.sweep<false>(begin, end, block, cross);
     busy_s[thread] = omp_get_wtime() - start_s;
@@ -913,6 +907,12 @@ SinceBuild prepare_lists(const Model& model, State& s, const SinceBuild& since) 
 }
 
 }  // namespace
+
+bool takes_wrapped_shares(const ContactList& contacts, std::int64_t begin, std::int64_t end) {
+  const std::int64_t until = contacts.wrapped_until;
+  return begin > 0 && until > 0 && std::min(begin, until) < begin - contacts.local_reach &&
+         std::max(contacts.wrapped_from, begin) < end;
+}
 
 void rebalance(ThreadSplit& split, std::int64_t n, const std::vector<double>& busy_s) {
   const int threads = int(busy_s.size());

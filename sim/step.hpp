@@ -43,4 +43,12 @@ void step(const Model& model, State& state, StageTimes* times = nullptr);
 // busy_s: each thread's time in the pass just made. step() calls it; it is here for its test.
 void rebalance(ThreadSplit& split, std::int64_t n, const std::vector<double>& busy_s);
 
+// Whether the thread of the range [begin, end), not the first, takes the shares of its pairs
+// across the periodic x boundary from the threads of their i, rather than evaluating those pairs
+// again itself (see Pass in step.cpp): where those i lie before the i of its other pairs with
+// earlier ranges (contacts.local_reach before begin), so that their shares come first in each of
+// its grains' sums, and where the range holds grains such pairs reach. The pass asks it; it is
+// here for its test.
+bool takes_wrapped_shares(const ContactList& contacts, std::int64_t begin, std::int64_t end);
+
 }  // namespace flume

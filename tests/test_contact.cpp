@@ -181,11 +181,9 @@ TEST_CASE("a pair gives the same bits whichever grain evaluates it", "[contact][
       step(m, s);
       const ContactList& C = s.contacts;
       // The shares of pairs across the periodic x boundary that the first range passed on and the
-      // second took (step.cpp, Pass::takes_wrapped_shares), rather than its scan of their i: where
-      // those i lie before the local_reach before the second range, which holds their j.
-      const std::int64_t begin = std::int64_t(half), n = std::int64_t(s.size());
-      if (threads == 2 && C.wrapped_until > 0 && std::min(begin, C.wrapped_until) < begin - C.local_reach &&
-          std::max(C.wrapped_from, begin) < n)
+      // second took (takes_wrapped_shares, sim/step.hpp), rather than its scan of their i.
+      const std::int64_t begin = std::int64_t(half);
+      if (threads == 2 && takes_wrapped_shares(C, begin, std::int64_t(s.size())))
         for (const auto& share : s.sum_rooms[0].wrapped_shares) taken += share.j >= begin;
       if (!check_lists || k % 200 != 0) continue;
       const ImageShifts shifts(m);
