@@ -47,11 +47,21 @@ find_library(LIBDEFLATE_LIBRARY deflate REQUIRED)
 add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-missing-field-initializers -ffp-contract=off)
 
 # sim/: scene -> model -> state, step(). Knows no file format beyond the scene TOML.
-add_library(flume_sim
-  sim/scene.cpp sim/contact_law.cpp sim/model.cpp sim/state.cpp sim/neighbors.cpp
+set(FLUME_SIM_SOURCES sim/scene.cpp sim/contact_law.cpp sim/model.cpp sim/state.cpp sim/neighbors.cpp
   sim/step.cpp sim/team.cpp sim/fill.cpp sim/diagnostics.cpp)
-target_include_directories(flume_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(flume_sim PUBLIC Eigen3::Eigen tomlplusplus::tomlplusplus spdlog::spdlog OpenMP::OpenMP_CXX)
+add_library(flume_sim ${FLUME_SIM_SOURCES})
+# The same for x86-64-v2 where the build targets v3, for the tests only (tests/heap_bits.cpp): the
+# pass's paths without AVX run nowhere else on such a machine, and must give v3's bits.
+if(FLUME_MARCH STREQUAL "x86-64-v3")
+  add_library(flume_sim_v2 ${FLUME_SIM_SOURCES})
+  target_compile_options(flume_sim_v2 PUBLIC -march=x86-64-v2)  # after the build type's -march, so it wins
+endif()
+foreach(sim flume_sim flume_sim_v2)
+  if(TARGET ${sim})
+    target_include_directories(${sim} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+    target_link_libraries(${sim} PUBLIC Eigen3::Eigen tomlplusplus::tomlplusplus spdlog::spdlog OpenMP::OpenMP_CXX)
+  endif()
+endforeach()
 
 # sensors/: instruments and their ground truth; they read a State and never change it.
 add_library(flume_sensors sensors/photo_cell.cpp sensors/declarations.cpp sensors/recorder.cpp sensors/arrival.cpp

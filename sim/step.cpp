@@ -711,10 +711,11 @@ struct Pass {
 
   // Integrates grains [b0, b1); returns their fastest drifts. Their sums are then done. An
   // ordinary step takes the grains several at a time, in whole registers: four from a multiple of
-  // four where the build has AVX2, or two from an even grain when kStream. kStream: it then writes
-  // the next kinematics around the cache (the arrays are 16-byte aligned, see streams), which
-  // saves reading each line from memory before writing it over, and prefetches the partners of
-  // later blocks.
+  // four where the build has AVX2 (and not kStream), then two from an even grain. So a row's sums
+  // lie together in the window, never across its end (see Sums). kStream: it then writes the
+  // next kinematics around the cache (the arrays are 16-byte aligned, see streams), which saves
+  // reading each line from memory before writing it over, and prefetches the partners of later
+  // blocks.
   template <bool kOrdinary, bool kStream>
   Fastest integrate_block(std::int64_t b0, std::int64_t b1) const {
     Fastest fastest;
@@ -731,14 +732,13 @@ struct Pass {
     };
     std::int64_t p = b0;
     if constexpr (kOrdinary) {
-      if constexpr (kStream) {
-        if (p < b1 && p % 2 != 0) one(p++);
-      } else {
 #ifdef __AVX2__
+      if constexpr (!kStream) {
         while (p < b1 && p % 4 != 0) one(p++);
         p = ordinary_rows<Row4, false>(p, b1, fastest);
-#endif
       }
+#endif
+      if (p < b1 && p % 2 != 0) one(p++);
       p = ordinary_rows<Row2, kStream>(p, b1, fastest);
     }
     for (; p < b1; ++p) one(p);

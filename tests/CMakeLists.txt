@@ -19,6 +19,23 @@ flume_test(test_team test_team.cpp)
 add_test(NAME test_team_bound COMMAND test_team "each worker runs where OpenMP puts the thread of its number")
 set_tests_properties(test_team_bound PROPERTIES ENVIRONMENT "OMP_PROC_BIND=true;OMP_PLACES=threads")
 include(scene_tests.cmake)
+# The heap's bits on 1, 2 and 3 threads, split evenly or at odd grains, streamed or not, must be
+# one; and the same for x86-64-v2 where the build targets v3 (heap_bits.cpp).
+add_executable(heap_bits heap_bits.cpp)
+target_link_libraries(heap_bits PRIVATE flume_sim)
+if(TARGET flume_sim_v2)
+  add_executable(heap_bits_v2 heap_bits.cpp)
+  target_link_libraries(heap_bits_v2 PRIVATE flume_sim_v2)  # its -march too, for every inline function
+  set(FLUME_SAME_BITS [=[
+v3=$("$1"); rc3=$?; v2=$("$2"); rc2=$?
+printf 'x86-64-v3:\n%s\nx86-64-v2:\n%s\n' "$v3" "$v2"
+[ $rc3 -eq 0 ] && [ $rc2 -eq 0 ] || { echo "FAIL: a build's runs do not give one hash"; exit 1; }
+[ "$v3" = "$v2" ] || { echo "FAIL: x86-64-v2 gives other bits than x86-64-v3"; exit 1; }
+]=])
+  add_test(NAME heap_bits COMMAND sh -c "${FLUME_SAME_BITS}" heap_bits $<TARGET_FILE:heap_bits> $<TARGET_FILE:heap_bits_v2>)
+else()
+  add_test(NAME heap_bits COMMAND heap_bits)
+endif()
 
 # The EX set-up against the independent LIGGGHTS runs EX and EX2 of ../shared/lab-examples
 # (tools/validate_ex; criteria in validate_ex.py): 10 packing seeds, about 1.5 minutes each on 2

@@ -13,6 +13,7 @@
 
 #include "sensors/arrival.hpp"
 #include "sim/diagnostics.hpp"
+#include "sim/fill.hpp"
 #include "sim/model.hpp"
 #include "sim/state.hpp"
 #include "sim/step.hpp"
@@ -81,6 +82,33 @@ inline State state_of(const Model& m, std::vector<Vec3> x, std::vector<double> r
   State s = make_state(m, x, r);
   for (std::size_t p = 0; p < v.size(); ++p) s.set_velocity(Index(p), v[p]);
   return s;
+}
+
+// A damped, frictional heap of grains of two sizes, periodic in x and y, settling on a floor under a
+// tilted gravity: springs build up, pairs cross the periodic boundary and the thread boundary, and
+// the grains go from flying about to almost at rest. 16 layers of per_side^2 grains (400 for 5).
+struct Heap {
+  Model model;
+  std::vector<Vec3> x, v;
+  std::vector<double> r;
+  State state() const { return state_of(model, x, r, v); }
+};
+
+inline Heap settling_heap(int per_side = 5) {
+  const double L = 0.012 * per_side;
+  Heap h{bare_model(1e5, 0.5, 0.5, 0.004, 0.006, 20), {}, {}, {}};
+  h.model.periodic = {true, true, 0.0, L, 0.0, L};
+  h.model.gravity_m_s2 = Vec3(2.0, 0.0, -9.81);
+  h.model.walls.push_back(box_wall("floor", WallRole::Base, Vec3(-1, -1, -1), Vec3(1, 1, 0)));
+  Rng rng(7);
+  for (int k = 0; k < 16 * per_side * per_side; ++k) {
+    const int a = k % per_side, b = (k / per_side) % per_side, c = k / (per_side * per_side);
+    h.x.push_back(Vec3((a + 0.5) * L / per_side, (b + 0.5) * L / per_side, 0.007 + 0.0125 * c) +
+                  0.002 * Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5));
+    h.v.push_back(0.3 * Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5));
+    h.r.push_back(k % 2 ? 0.006 : 0.004);
+  }
+  return h;
 }
 
 // Index of the grain with stable id `id` (grains are re-sorted at neighbour rebuilds).

@@ -128,35 +128,6 @@ TEST_CASE("single impacts match LIGGGHTS 3.8 with its own gamma and time step", 
   }
 }
 
-// A damped, frictional heap of 400 grains of two sizes, periodic in x and y, settling on a floor
-// under a tilted gravity: springs build up, pairs cross the periodic boundary and the thread
-// boundary, and the grains go from flying about to almost at rest.
-namespace {
-struct Heap {
-  Model model;
-  std::vector<Vec3> x, v;
-  std::vector<double> r;
-  State state() const { return state_of(model, x, r, v); }
-};
-
-Heap settling_heap() {
-  const double L = 0.06;
-  Heap h{bare_model(1e5, 0.5, 0.5, 0.004, 0.006, 20), {}, {}, {}};
-  h.model.periodic = {true, true, 0.0, L, 0.0, L};
-  h.model.gravity_m_s2 = Vec3(2.0, 0.0, -9.81);
-  h.model.walls.push_back(box_wall("floor", WallRole::Base, Vec3(-1, -1, -1), Vec3(1, 1, 0)));
-  Rng rng(7);
-  for (int k = 0; k < 400; ++k) {
-    const int a = k % 5, b = (k / 5) % 5, c = k / 25;
-    h.x.push_back(Vec3((a + 0.5) * L / 5, (b + 0.5) * L / 5, 0.007 + 0.0125 * c) +
-                  0.002 * Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5));
-    h.v.push_back(0.3 * Vec3(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5));
-    h.r.push_back(k % 2 ? 0.006 : 0.004);
-  }
-  return h;
-}
-}  // namespace
-
 // A pair is kept under its i, and found by its j's thread in the near pairs of earlier grains.
 // Within one thread's range of grains it is
 // evaluated once, by its i, which adds j's share to j's sum; across two ranges each grain
