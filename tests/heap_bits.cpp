@@ -1,7 +1,8 @@
 // Prints the state hash of a settling heap (support.hpp) of 3,600 grains after 2,000 steps, one
 // line per run: on 1, 2 and 3 threads, with the ranges split where the pass puts them and forced
 // to odd grains, and with the grains streamed from memory. Every line must give the same hash. The
-// ranges are longer than a thread's window of sums (step.cpp, Pass::Sums), which so wraps around.
+// forced split's longer range, from an odd grain, holds more grains than the thread's window of
+// sums (step.cpp, Pass::Sums; local_reach is about 650 grains here), which so wraps around.
 //
 // Built for the build's instruction set, and, where that is x86-64-v3, for x86-64-v2 as well
 // (heap_bits_v2): the v3 build never takes the pass's paths without AVX (two lanes a law, rows of
