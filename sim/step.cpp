@@ -209,9 +209,7 @@ struct Pass {
       team->wait_for(earlier);
       for (const State::SumRoom::WrappedShare& share : rooms[earlier].wrapped_shares) {
         if (share.j < begin || share.j >= end) continue;
-        const std::int64_t at = sum_slot(share.j);
-        sums.force_n[at] -= share.force_n;
-        sums.torque_nm[at] -= share.lever_torque_nm;
+        add_partner_share(sum_slot(share.j), share.force_n, share.lever_torque_nm);
       }
     }
   }
@@ -499,11 +497,13 @@ struct Pass {
     const std::int64_t at = open_slot(p);
     sums.force_n[at] += c.force_n;
     sums.torque_nm[at] += c.torque_nm;
-    if (for_both(q, end)) {
-      const std::int64_t q_at = sum_slot(q);
-      sums.force_n[q_at] -= c.force_n;
-      sums.torque_nm[q_at] -= c.lever_torque_nm;
-    }
+    if (for_both(q, end)) add_partner_share(sum_slot(q), c.force_n, c.lever_torque_nm);
+  }
+  // Adds to the sums at slot `at` a pair's share for the grain that did not evaluate it: the
+  // negatives of the other grain's force and of its lever's torque (see ShareOf).
+  void add_partner_share(std::int64_t at, const Vec3& force_n, const Vec3& lever_torque_nm) const {
+    sums.force_n[at] -= force_n;
+    sums.torque_nm[at] -= lever_torque_nm;
   }
 
   // The law of a touching grain-wall contact, seen from the grain: its force, with the spring
