@@ -206,7 +206,11 @@ struct State {
   // chunks' wall loads, and for the shares it passes to later threads' grains, kept from pass to
   // pass: the pass's scratch, neither saved nor hashed.
   struct SumRoom {
+    // A pass's force and torque sums (step.cpp): a window of slots, then a far part. Between
+    // passes every slot of the window is zero (the integration clears a grain's slots as it
+    // reads them), for the layout the pass left: window_slots slots, then far_slots.
     std::vector<Vec3> force_n, torque_nm;
+    std::int64_t window_slots = -1, far_slots = -1;  // none yet
     std::vector<WallLoadPart> wall_loads;  // of the last pass, in chunk order
     struct WrappedShare {                  // a touching pair across the periodic x boundary, as its i evaluated it
       Index j;                             // in a later thread's range

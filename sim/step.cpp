@@ -135,7 +135,8 @@ struct Pass {
   double kick_share;            // where the velocities at t lie between the half steps (State::kick_share)
 
   // A thread's force and torque sums. A grain's sum opens, empty, when the pass comes within reach
-  // of it, a block's grains and local_reach ahead, and it is done when the grain is integrated. A
+  // of it, a block's grains and local_reach ahead, and it is done when the grain is integrated,
+  // which empties its slot again (clear_sums), so the window is empty between passes. A
   // grain's sum takes its pairs in ascending i, and only a pair that crosses the periodic x
   // boundary (i < wrapped_until, j >= wrapped_from) can reach it earlier: such a grain's sum
   // starts in the far part and moves to the window when it opens, so each sum takes its terms as
@@ -222,10 +223,15 @@ struct Pass {
     const std::int64_t most_open = std::min(end - begin, kBlock + local_reach + 1);
     const std::int64_t slots = std::int64_t(std::bit_ceil(std::uint64_t(std::max<std::int64_t>(most_open, 4))));
     const std::int64_t far_from = wrapped_until > 0 ? std::clamp(wrapped_from, begin, end) : end;
-    room.force_n.resize(std::size_t(slots + end - far_from)), room.torque_nm.resize(room.force_n.size());
+    const std::int64_t far_slots = end - far_from;
+    if (room.window_slots != slots || room.far_slots != far_slots) {  // a new layout: all slots start empty
+      room.force_n.assign(std::size_t(slots + far_slots), Vec3::Zero());
+      room.torque_nm.assign(room.force_n.size(), Vec3::Zero());
+      room.window_slots = slots, room.far_slots = far_slots;
+    }
     sums = {room.force_n.data(), room.torque_nm.data(), begin & ~std::int64_t(3), slots - 1, slots - far_from, far_from,
             begin};
-    start_sums(end - far_from, sums.far_at + far_from);
+    start_sums(far_slots, slots);  // the last pass moved their terms to the window, and left them
     open_sums_until(std::min(end, begin + most_open));
   }
   // The sums at slots [at, at + count) start empty: the integration adds gravity as an
@@ -235,15 +241,10 @@ struct Pass {
     std::fill_n(sums.force_n + at, count, Vec3::Zero());
     std::fill_n(sums.torque_nm + at, count, Vec3::Zero());
   }
-  // Opens the sums of the grains up to `to` (exclusive).
+  // Opens the sums of the grains up to `to` (exclusive). A window slot is empty already (see
+  // State::SumRoom); a grain the far part holds brings its terms from there.
   void open_sums_until(std::int64_t to) {
-    std::int64_t g = sums.open_until;
-    // The slots of [g, own_to) lie in at most two runs, before and after the window's end.
-    for (const std::int64_t own_to = std::min(to, sums.far_from); g < own_to;) {
-      const std::int64_t at = open_slot(g), run = std::min(own_to - g, sums.mask + 1 - at);
-      start_sums(run, at);
-      g += run;
-    }
+    std::int64_t g = std::max(sums.open_until, std::min(to, sums.far_from));
     for (; g < to; ++g) {
       sums.force_n[open_slot(g)] = sums.force_n[sums.far_at + g];
       sums.torque_nm[open_slot(g)] = sums.torque_nm[sums.far_at + g];
@@ -645,7 +646,12 @@ struct Pass {
     w_next = (wh[p] + first_kick_s * inv_i[p] * tq) + kick_w * tq;
     x_next = x[p] + dt * v_next;
     fastest.take(v_next, frame_m_s);
+    clear_sums(open_slot(p));
   }
+  // Grain p's sums are done, at slot `at`: it is left empty for the grain that takes it next
+  // (State::SumRoom) while its line is at hand, rather than filled when that grain's sum opens:
+  // 2.0 % faster on 1 thread and 1.2 % on 2 at 10,000 grains (BENCHMARKS.md, session 32).
+  void clear_sums(std::int64_t at) const { sums.force_n[at].setZero(), sums.torque_nm[at].setZero(); }
 
   // What gravity adds to a velocity in half a step.
   Vec3 gravity_kick_m_s() const { return 0.5 * dt * gravity; }
@@ -688,7 +694,7 @@ struct Pass {
   [[gnu::always_inline]] std::int64_t ordinary_rows(std::int64_t p, std::int64_t b1, Fastest& fastest) const {
     using L = typename R::Lanes;
     const L h(0.5 * dt);
-    const R frame = R::same(frame_m_s), gravity_kick = R::same(gravity_kick_m_s());
+    const R frame = R::same(frame_m_s), gravity_kick = R::same(gravity_kick_m_s()), zero = R::same(Vec3::Zero());
     L speed2(0.0), in_frame2(0.0);
     for (; p + R::kGrains <= b1; p += R::kGrains) {
       if constexpr (kStream) prefetch_partner(p + prefetch_ahead);
@@ -698,6 +704,7 @@ struct Pass {
       ordinary_kick_and_drift(R::load(vh + p), R::load(wh + p), R::load(x + p), R::load(sums.force_n + at),
                               R::load(sums.torque_nm + at), R::spread(h * inv_m_p), R::spread(h * inv_i_p), gravity_kick, v, w,
                               xn);
+      zero.store(sums.force_n + at), zero.store(sums.torque_nm + at);  // see clear_sums
       speed2 = max(speed2, v.squared_norms()), in_frame2 = max(in_frame2, (v - frame).squared_norms());
       if constexpr (kStream) {
         v.stream(vh_out + p), w.stream(wh_out + p), xn.stream(x_out + p);
@@ -726,6 +733,7 @@ struct Pass {
         ordinary_kick_and_drift(vh[p], wh[p], x[p], sums.force_n[at], sums.torque_nm[at], h * inv_m[p], h * inv_i[p],
                                 gravity_kick_m_s(), vh_out[p], wh_out[p], x_out[p]);
         fastest.take(vh_out[p], frame_m_s);
+        clear_sums(at);
       } else {
         integrate(p, vh_out[p], wh_out[p], x_out[p], fastest);
       }
