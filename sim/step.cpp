@@ -231,7 +231,7 @@ struct Pass {
     }
     sums = {room.force_n.data(), room.torque_nm.data(), begin & ~std::int64_t(3), slots - 1, slots - far_from, far_from,
             begin};
-    start_sums(far_slots, slots);  // the last pass moved their terms to the window, and left them
+    start_sums(far_slots, slots);  // the far part: the last pass copied its terms to the window and left them
     open_sums_until(std::min(end, begin + most_open));
   }
   // The sums at slots [at, at + count) start empty: the integration adds gravity as an
