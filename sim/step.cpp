@@ -646,7 +646,6 @@ struct Pass {
     w_next = (wh[p] + first_kick_s * inv_i[p] * tq) + kick_w * tq;
     x_next = x[p] + dt * v_next;
     fastest.take(v_next, frame_m_s);
-    clear_sums(open_slot(p));
   }
   // Grain p's sums are done, at slot `at`: it is left empty for the grain that takes it next
   // (State::SumRoom) while its line is at hand, rather than filled when that grain's sum opens:
@@ -733,10 +732,10 @@ struct Pass {
         ordinary_kick_and_drift(vh[p], wh[p], x[p], sums.force_n[at], sums.torque_nm[at], h * inv_m[p], h * inv_i[p],
                                 gravity_kick_m_s(), vh_out[p], wh_out[p], x_out[p]);
         fastest.take(vh_out[p], frame_m_s);
-        clear_sums(at);
       } else {
         integrate(p, vh_out[p], wh_out[p], x_out[p], fastest);
       }
+      clear_sums(open_slot(p));
     };
     std::int64_t p = b0;
     if constexpr (kOrdinary) {
