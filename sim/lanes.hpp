@@ -148,6 +148,26 @@ inline Vec3x4 pack(const Vec3& l0, const Vec3& l1, const Vec3& l2, const Vec3& l
   return Vec3x4(Lanes4::of(l0.x(), l1.x(), l2.x(), l3.x()), Lanes4::of(l0.y(), l1.y(), l2.y(), l3.y()),
                 Lanes4::of(l0.z(), l1.z(), l2.z(), l3.z()));
 }
+
+// Two consecutive doubles from each of four places, s_l[0] to first's lane l and s_l[1] to
+// second's: a 16-byte load of each, two to a register, and two shuffles. pack() takes a load per
+// double and a shuffle per two; the laws' lanes gathered so took 106 instructions fewer for four
+// touching pairs, and the pass ran 1.9 % faster on 1 thread (BENCHMARKS.md, session 33).
+[[gnu::always_inline]] inline void gather_pairs(const double* s0, const double* s1, const double* s2, const double* s3,
+                                                Lanes4& first, Lanes4& second) {
+  const __m256d lanes02 = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(s0)), _mm_loadu_pd(s2), 1);
+  const __m256d lanes13 = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(s1)), _mm_loadu_pd(s3), 1);
+  first = Lanes4(_mm256_unpacklo_pd(lanes02, lanes13)), second = Lanes4(_mm256_unpackhi_pd(lanes02, lanes13));
+}
+// The vectors v[p[0..4)] in four lanes, as pack() gives them: x and y, then y and z, by
+// gather_pairs. No load reaches past a vector, so an array's last one can be read so too.
+[[gnu::always_inline]] inline Vec3x4 gather(const Vec3* v, const std::int32_t* p) {
+  const double *v0 = v[p[0]].data(), *v1 = v[p[1]].data(), *v2 = v[p[2]].data(), *v3 = v[p[3]].data();
+  Lanes4 x, y, y_again, z;
+  gather_pairs(v0, v1, v2, v3, x, y);
+  gather_pairs(v0 + 1, v1 + 1, v2 + 1, v3 + 1, y_again, z);
+  return Vec3x4(x, y, z);
+}
 #endif
 
 // N contacts at once, for code written once over the lane count: LanesOf<N>::S is their number

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstddef>  // offsetof
 #include <cstdint>
 #include <fstream>
 #include <limits>
@@ -185,7 +186,7 @@ struct Pass {
       const std::int32_t a = block.touches[std::size_t(n)];
       if (for_both(near[a].j, end) || near[a].i >= wrapped_until) continue;
       Index p[1], q[1];
-      Vec3 spring[1];
+      Vec3 spring;
       const Share c = lanes_law<1, false>(&a, p, q, spring);
       rooms[thread].wrapped_shares.push_back({q[0], c.force_n, c.lever_torque_nm});
     }
@@ -271,7 +272,11 @@ struct Pass {
     using L = LanesOf<N>;
     Vec3 v[N], w[N];
     double radius[N], inv_mass[N];
-    for (int l = 0; l < N; ++l) v[l] = vh[p[l]], w[l] = wh[p[l]], radius[l] = r[p[l]], inv_mass[l] = inv_m[p[l]];
+    for (int l = 0; l < N; ++l) radius[l] = r[p[l]], inv_mass[l] = inv_m[p[l]];
+#ifdef __AVX2__
+    if constexpr (N == 4) return {gather(vh, p), gather(wh, p), L::scalars(radius), L::scalars(inv_mass)};
+#endif
+    for (int l = 0; l < N; ++l) v[l] = vh[p[l]], w[l] = wh[p[l]];
     return {L::vectors(v), L::vectors(w), L::scalars(radius), L::scalars(inv_mass)};
   }
 
@@ -431,12 +436,16 @@ struct Pass {
   }
 
   // The touching near pairs ks[0..N), one per lane, seen from their i (kAsJ false) or their j:
-  // each lane's grain p, its partner q, and the pair's share for p; spring, as p sees it, updated.
+  // each lane's grain p, its partner q, and the pair's share for p; spring_lanes receives the
+  // springs as p sees them, updated.
   template <int N, bool kAsJ>
   [[gnu::always_inline]] ShareOf<typename LanesOf<N>::V> lanes_law(const std::int32_t* ks, Index (&p)[N], Index (&q)[N],
-                                                                   Vec3 (&spring)[N]) const {
+                                                                   typename LanesOf<N>::V& spring_lanes) const {
     using L = LanesOf<N>;
-    Vec3 d[N];
+#ifdef __AVX2__
+    if constexpr (N == 4) return lanes_law_of_four<kAsJ>(ks, p, q, spring_lanes);
+#endif
+    Vec3 d[N], spring[N];
     for (int l = 0; l < N; ++l) {
       const ContactList::Near& pair = near[ks[l]];
       const ContactList::Contact& c = contact[ks[l]];
@@ -447,21 +456,87 @@ struct Pass {
       spring[l] = kAsJ ? Vec3(-record) : record;
     }
     const typename L::V d_lanes = L::vectors(d);
-    typename L::V spring_lanes = L::vectors(spring);
-    const ShareOf<typename L::V> c = evaluate(grain<N>(p), grain<N>(q), d_lanes, squared_norm(d_lanes), spring_lanes);
-    L::unpack(spring_lanes, spring);
-    return c;
+    spring_lanes = L::vectors(spring);
+    return evaluate(grain<N>(p), grain<N>(q), d_lanes, squared_norm(d_lanes), spring_lanes);
   }
+
+#ifdef __AVX2__
+  // lanes_law for four pairs, to the same bits, with the pairs' values gathered into the lanes
+  // by gather_pairs (sim/lanes.hpp): the separation from the positions and the image shifts, as
+  // ImageShifts::separation takes it, and the springs with their records' pass numbers, each
+  // masked as ContactList::spring_of masks it.
+  template <bool kAsJ>
+  [[gnu::always_inline]] ShareOf<Vec3x4> lanes_law_of_four(const std::int32_t* ks, Index (&p)[4], Index (&q)[4],
+                                                           Vec3x4& spring_lanes) const {
+    const double* t[4];    // each pair's shifts: of p, then (t + 4) of q
+    const double* rec[4];  // each pair's record: its pass number and padding (8 bytes), then the spring
+    for (int l = 0; l < 4; ++l) {
+      const ContactList::Near& pair = near[ks[l]];
+      p[l] = kAsJ ? pair.j : pair.i, q[l] = kAsJ ? pair.i : pair.j;
+      t[l] = shifts.rows(kAsJ ? pair.image | ContactList::kSecond : pair.image);
+      rec[l] = reinterpret_cast<const double*>(&contact[ks[l]]);
+      static_assert(offsetof(ContactList::Contact, shear_m) == 8 && sizeof(ContactList::Contact) == 32);
+    }
+    Lanes4 tpx, tpy, tqx, tqy;
+    gather_pairs(t[0], t[1], t[2], t[3], tpx, tpy);
+    gather_pairs(t[0] + 4, t[1] + 4, t[2] + 4, t[3] + 4, tqx, tqy);
+    const Vec3x4 xp = gather(x, p), xq = gather(x, q);
+    const Vec3x4 d((xp.x() + tpx) - (xq.x() + tqx), (xp.y() + tpy) - (xq.y() + tqy), xp.z() - xq.z());
+    Lanes4 pass_bits, sx, sy, sz;
+    gather_pairs(rec[0], rec[1], rec[2], rec[3], pass_bits, sx);
+    gather_pairs(rec[0] + 2, rec[1] + 2, rec[2] + 2, rec[3] + 2, sy, sz);
+    // touched_in, the low half of each lane's first 8 bytes (the rest is padding), against the
+    // last pass: a mask of the lane's 64 bits
+    const __m256i same = _mm256_cmpeq_epi32(_mm256_castpd_si256(pass_bits.v), _mm256_set1_epi32(int(last_pass)));
+    const __m256d keep = _mm256_castsi256_pd(_mm256_shuffle_epi32(same, _MM_SHUFFLE(2, 2, 0, 0)));
+    spring_lanes = Vec3x4(Lanes4(_mm256_and_pd(sx.v, keep)), Lanes4(_mm256_and_pd(sy.v, keep)), Lanes4(_mm256_and_pd(sz.v, keep)));
+    if constexpr (kAsJ) spring_lanes = -spring_lanes;  // i holds the record
+    return evaluate(grain<4>(p), grain<4>(q), d, squared_norm(d), spring_lanes);
+  }
+  // keep_springs for four pairs: each record written whole, its pass number and spring in one
+  // 32-byte store, the four rows transposed from the lanes, not unpacked through the stack and
+  // written in three stores each: 3.8 % faster on 1 thread at 10,000 grains (BENCHMARKS.md,
+  // session 33). The padding after the pass number is written as zero; nothing reads it.
+  void keep_springs_of_four(const std::int32_t* ks, const Index (&q)[4], std::int64_t end, const Vec3x4& spring,
+                            std::vector<CrossWrite>& cross) const {
+    const __m256d pass = _mm256_castsi256_pd(_mm256_set1_epi64x(std::int64_t(last_pass + 1)));  // touched_in, then zero padding
+    const __m256d t0 = _mm256_unpacklo_pd(pass, spring.x().v), t1 = _mm256_unpackhi_pd(pass, spring.x().v);
+    const __m256d t2 = _mm256_unpacklo_pd(spring.y().v, spring.z().v), t3 = _mm256_unpackhi_pd(spring.y().v, spring.z().v);
+    const __m256d rows[4] = {_mm256_permute2f128_pd(t0, t2, 0x20), _mm256_permute2f128_pd(t1, t3, 0x20),
+                             _mm256_permute2f128_pd(t0, t2, 0x31), _mm256_permute2f128_pd(t1, t3, 0x31)};
+    for (int l = 0; l < 4; ++l) {
+      if (for_both(q[l], end)) {
+        _mm256_storeu_pd(reinterpret_cast<double*>(&contact[ks[l]]), rows[l]);
+      } else {
+        alignas(32) double row[4];
+        _mm256_store_pd(row, rows[l]);
+        cross.push_back({ks[l], Vec3(row[1], row[2], row[3])});
+      }
+    }
+  }
+#endif
 
   // The touching pairs ks[0..N) as their i sees them: both shares where j is in this range (end).
   template <int N>
   [[gnu::always_inline]] void evaluate_lanes(const std::int32_t* ks, std::int64_t end, std::vector<CrossWrite>& cross) const {
     using L = LanesOf<N>;
     Index p[N], q[N];
-    Vec3 spring[N], force[N], torque[N], lever[N];
-    const ShareOf<typename L::V> c = lanes_law<N, false>(ks, p, q, spring);
+    typename L::V springs;
+    Vec3 force[N], torque[N], lever[N];
+    const ShareOf<typename L::V> c = lanes_law<N, false>(ks, p, q, springs);
     L::unpack(c.force_n, force), L::unpack(c.torque_nm, torque), L::unpack(c.lever_torque_nm, lever);
     for (int l = 0; l < N; ++l) add_share(p[l], q[l], end, {force[l], torque[l], lever[l]});
+    keep_springs<N>(ks, q, end, springs, cross);
+  }
+  // The springs of the touching pairs ks[0..N), partners q, as their i left them (keep_spring).
+  template <int N>
+  [[gnu::always_inline]] void keep_springs(const std::int32_t* ks, const Index (&q)[N], std::int64_t end,
+                                           const typename LanesOf<N>::V& springs, std::vector<CrossWrite>& cross) const {
+#ifdef __AVX2__
+    if constexpr (N == 4) return keep_springs_of_four(ks, q, end, springs, cross);
+#endif
+    Vec3 spring[N];
+    LanesOf<N>::unpack(springs, spring);
     for (int l = 0; l < N; ++l) keep_spring(ks[l], q[l], end, spring[l], cross);
   }
 
@@ -471,8 +546,9 @@ struct Pass {
   [[gnu::always_inline]] void evaluate_lanes_as_j(const std::int32_t* ks) const {
     using L = LanesOf<N>;
     Index p[N], q[N];
-    Vec3 spring[N], force[N], torque[N];
-    const ShareOf<typename L::V> c = lanes_law<N, true>(ks, p, q, spring);
+    typename L::V springs;  // i records them
+    Vec3 force[N], torque[N];
+    const ShareOf<typename L::V> c = lanes_law<N, true>(ks, p, q, springs);
     L::unpack(c.force_n, force), L::unpack(c.torque_nm, torque);
     for (int l = 0; l < N; ++l) {
       const std::int64_t at = sum_slot(p[l]);
