@@ -414,9 +414,18 @@ struct Pass {
     // add +0 to each side) does not change its square.
     const Lanes4 dist2 = (dx * dx + dy * dy) + dz * dz, reach = Lanes4::load(r_i) + Lanes4::load(r_j);
     const int hit = _mm256_movemask_pd((dist2 < reach * reach).bits);
-    for (int l = 0; l < 4; ++l) out[count] = a + l, count += (hit >> l) & 1;  // as touch_of_one writes them
-    return count;
+    // Four places written at once, the touching ones' first and in order, as touch_of_one keeps
+    // them one by one (what lies past the count is never read): no chain of four stores, each at
+    // the count the one before made. 1.7 % faster on 1 thread and 2.8 % on 2 at 10,000 grains
+    // (BENCHMARKS.md, session 33).
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(out + count),
+                     _mm_add_epi32(_mm_set1_epi32(a), _mm_load_si128(reinterpret_cast<const __m128i*>(kTouchingLanes[hit]))));
+    return count + std::popcount(unsigned(hit));
   }
+  // For each mask of four lanes, the numbers of the lanes it holds, in order, then zeros.
+  alignas(16) static constexpr std::int32_t kTouchingLanes[16][4] = {
+      {0, 0, 0, 0}, {0, 0, 0, 0}, {1, 0, 0, 0}, {0, 1, 0, 0}, {2, 0, 0, 0}, {0, 2, 0, 0}, {1, 2, 0, 0}, {0, 1, 2, 0},
+      {3, 0, 0, 0}, {0, 3, 0, 0}, {1, 3, 0, 0}, {0, 1, 3, 0}, {2, 3, 0, 0}, {0, 2, 3, 0}, {1, 2, 3, 0}, {0, 1, 2, 3}};
 #endif
 
   // The contact laws of the block's touching pairs, as their i sees them, several at a time (see
