@@ -60,13 +60,13 @@ struct Pass {
     Vec3 lo, hi, v;
     bool active;
   };
-  // The squares of the fastest drift's speed, of the grains integrated so far: as it is, which
-  // bounds how far they are from where the lists were built, and in the near pairs' frame
-  // (State::frame_m_s), which bounds how they move against each other.
+  // The square of the fastest drift's speed in the near pairs' frame (State::frame_m_s), of the
+  // grains integrated so far: it bounds how they move against each other, and, with the frame's
+  // own speed, how far they are from where the lists were built (evaluate_and_integrate).
   struct Fastest {
-    double speed2 = 0, in_frame2 = 0;
-    void take(const Fastest& o) { speed2 = std::max(speed2, o.speed2), in_frame2 = std::max(in_frame2, o.in_frame2); }
-    void take(const Vec3& v_m_s, const Vec3& frame_m_s) { take({v_m_s.squaredNorm(), (v_m_s - frame_m_s).squaredNorm()}); }
+    double in_frame2 = 0;
+    void take(const Fastest& o) { in_frame2 = std::max(in_frame2, o.in_frame2); }
+    void take(const Vec3& v_m_s, const Vec3& frame_m_s) { take({(v_m_s - frame_m_s).squaredNorm()}); }
   };
   struct CrossWrite {  // a touching pair across two ranges, with its spring as its i left it
     std::int32_t near;  // the pair's place in the near pairs
@@ -779,7 +779,7 @@ struct Pass {
     using L = typename R::Lanes;
     const L h(0.5 * dt);
     const R frame = R::same(frame_m_s), gravity_kick = R::same(gravity_kick_m_s()), zero = R::same(Vec3::Zero());
-    L speed2(0.0), in_frame2(0.0);
+    L in_frame2(0.0);
     for (; p + R::kGrains <= b1; p += R::kGrains) {
       if constexpr (kStream) prefetch_partner(p + prefetch_ahead);
       const L inv_m_p = L::load(inv_m + p), inv_i_p = L::load(inv_i + p);
@@ -789,14 +789,14 @@ struct Pass {
                               R::load(sums.torque_nm + at), R::spread(h * inv_m_p), R::spread(h * inv_i_p), gravity_kick, v, w,
                               xn);
       zero.store(sums.force_n + at), zero.store(sums.torque_nm + at);  // see clear_sums
-      speed2 = max(speed2, v.squared_norms()), in_frame2 = max(in_frame2, (v - frame).squared_norms());
+      in_frame2 = max(in_frame2, (v - frame).squared_norms());
       if constexpr (kStream) {
         v.stream(vh_out + p), w.stream(wh_out + p), xn.stream(x_out + p);
       } else {
         v.store(vh_out + p), w.store(wh_out + p), xn.store(x_out + p);
       }
     }
-    fastest.take({largest(speed2), largest(in_frame2)});
+    fastest.take({largest(in_frame2)});
     return p;
   }
 
@@ -951,17 +951,20 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   // the wall loads at t = 0 count the block's grains as moving (velocity_at_t).
   if (release)
     for (auto& v : s.v_half_prev_m_s) v.x() += model.release_velocity_m_s;
-  // No grain drifts farther than the fastest, dt * v, give or take the rounding of its position
-  // (under 1e-15 m for a position within 8 m; this allows for a km). So the pass bounds the
-  // distance from the build without reading where the lists were built: a stream less per grain.
-  // So, too, in the near pairs' frame: dt * |v - frame|, for how the grains move against each
-  // other. The same drift bounds each axis's half range of the displacements, which grows by at
-  // most half the range of the velocities on that axis. That is up to sqrt(3) loose, so the
-  // distances are measured a little more often (EX scene: 4 times a build, 0.05 s of 26 s), but
-  // the integration tracks no speeds axis by axis (BENCHMARKS.md, session 25).
+  // No grain drifts farther than the fastest, dt * |v - frame| in the near pairs' frame, give or
+  // take the rounding of its position (under 1e-15 m for a position within 8 m; this allows for a
+  // km): that bounds how the grains move against each other. With the frame's own drift it bounds
+  // how far they move, |v| <= |v - frame| + |frame|; so the pass bounds the distance from the build
+  // without reading where the lists were built, a stream less per grain, and takes one norm per
+  // grain, not two (1.3 % faster on 1 thread at 10,000 grains; BENCHMARKS.md, session 33). A looser
+  // bound only has the distances measured sooner (step), never moves a rebuild. The same drift
+  // bounds each axis's half range of the displacements, which grows by at most half the range of
+  // the velocities on that axis. That is up to sqrt(3) loose, so the distances are measured a
+  // little more often (EX scene: 4 times a build, 0.05 s of 26 s), but the integration tracks no
+  // speeds axis by axis (BENCHMARKS.md, session 25).
   constexpr double kDriftRounding_m = 1e-12;
   s.drift_m = model.dt_s * std::sqrt(fastest.in_frame2);
-  s.next_since_build_bound.farthest_m = since.farthest_m + model.dt_s * std::sqrt(fastest.speed2) + kDriftRounding_m;
+  s.next_since_build_bound.farthest_m = since.farthest_m + (s.drift_m + model.dt_s * s.frame_m_s.norm()) + kDriftRounding_m;
   s.next_since_build_bound.half_range_m = since.half_range_m.array() + (s.drift_m + kDriftRounding_m);
   s.moved_since_near_m += s.drift_m + kDriftRounding_m;
   rebalance(s.split, n, busy_s);
