@@ -903,17 +903,22 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
     for (ContactList::Contact& c : C.contact) c.touched_in = c.touched_in == C.passes ? 1 : 0;
     C.passes = 1;
   }
-  const Pass shared{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release,
-                    !release && first_kick_s == 0.5 * model.dt_s,
-                    model.gravity_m_s2, s.frame_m_s, model.grain_grain, model.grain_wall, ImageShifts(model),
-                    C.near_first.data(), C.near.data(), C.contact.data(), C.local_reach, C.wrapped_until, C.wrapped_from,
-                    C.passes,
-                    W.start.data(), W.p.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
-                    walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(), s.r_m.data(),
-                    s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
-                    s.v_half_prev_m_s.data(), s.w_half_prev_rad_s.data(), s.x_next_m.data(),
-                    std::int64_t(s.size()), Pass::kBlock + std::min(C.local_reach, Pass::kMostAhead),
-                    model.barrier_wall(), first_kick_s / (first_kick_s + 0.5 * model.dt_s)};
+  // Each thread makes its own Pass, from the model and the state: copied from the caller's, its
+  // 2.5 KB (mostly the image shifts) would cross to the other core at every pass.
+  const double kick_share = first_kick_s / (first_kick_s + 0.5 * model.dt_s);
+  auto make_pass = [&] {
+    return Pass{model.dt_s, first_kick_s, release ? model.release_velocity_m_s : 0.0, release,
+                !release && first_kick_s == 0.5 * model.dt_s,
+                model.gravity_m_s2, s.frame_m_s, model.grain_grain, model.grain_wall, ImageShifts(model),
+                C.near_first.data(), C.near.data(), C.contact.data(), C.local_reach, C.wrapped_until, C.wrapped_from,
+                C.passes,
+                W.start.data(), W.p.data(), W.wall.data(), W.touching.data(), W.shear.data(), W.force.data(),
+                walls.data(), s.x_m.data(), s.v_half_m_s.data(), s.w_half_rad_s.data(), s.r_m.data(),
+                s.inv_mass_kg.data(), s.inv_inertia_kg_m2.data(),
+                s.v_half_prev_m_s.data(), s.w_half_prev_rad_s.data(), s.x_next_m.data(),
+                std::int64_t(s.size()), Pass::kBlock + std::min(C.local_reach, Pass::kMostAhead),
+                model.barrier_wall(), kick_share};
+  };
   const std::int64_t n = std::int64_t(s.size());
   const bool stream = streams(model, s);
   Team& team = Team::current();
@@ -922,7 +927,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   std::vector<Pass::Fastest> fastest_of(threads);
   s.sum_rooms.resize(std::size_t(threads));
   team.run([&](int thread) {
-    Pass pass = shared;
+    Pass pass = make_pass();
     const std::int64_t begin = s.split.begin(n, thread, threads), end = s.split.begin(n, thread + 1, threads);
     const double start_s = omp_get_wtime();
     // Kept from step to step: no allocation.
@@ -946,7 +951,7 @@ void evaluate_and_integrate(const Model& model, State& s, double first_kick_s, b
   ++C.passes;
   s.v_half_m_s.swap(s.v_half_prev_m_s);
   s.w_half_rad_s.swap(s.w_half_prev_rad_s);
-  s.kick_share = shared.kick_share;
+  s.kick_share = kick_share;
   // The block's velocity from t = 0 on, at t as in the next half step, which has it already; so
   // the wall loads at t = 0 count the block's grains as moving (velocity_at_t).
   if (release)
