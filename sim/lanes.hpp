@@ -172,7 +172,7 @@ inline Vec3x4 pack(const Vec3& l0, const Vec3& l1, const Vec3& l2, const Vec3& l
 
 // N contacts at once, for code written once over the lane count: LanesOf<N>::S is their number
 // type and V their vectors (N = 1: double and Vec3); scalars and vectors gather lane l's value
-// from element l, unpack scatters lane l to out[l].
+// from element l, gather from v[p[l]], unpack scatters lane l to out[l].
 template <int N>
 struct LanesOf;
 template <>
@@ -181,6 +181,7 @@ struct LanesOf<1> {
   using V = Vec3;
   static S scalars(const double* s) { return s[0]; }
   static V vectors(const Vec3* v) { return v[0]; }
+  static V gather(const Vec3* v, const std::int32_t* p) { return v[p[0]]; }
   static void unpack(const V& v, Vec3* out) { out[0] = v; }
 };
 template <>
@@ -189,6 +190,7 @@ struct LanesOf<2> {
   using V = Vec3x2;
   static S scalars(const double* s) { return Lanes2::of(s[0], s[1]); }
   static V vectors(const Vec3* v) { return pack(v[0], v[1]); }
+  static V gather(const Vec3* v, const std::int32_t* p) { return pack(v[p[0]], v[p[1]]); }
   static void unpack(const V& v, Vec3* out) { out[0] = lane(v, 0), out[1] = lane(v, 1); }
 };
 #ifdef __AVX__
@@ -198,6 +200,7 @@ struct LanesOf<4> {
   using V = Vec3x4;
   static S scalars(const double* s) { return Lanes4::of(s[0], s[1], s[2], s[3]); }
   static V vectors(const Vec3* v) { return pack(v[0], v[1], v[2], v[3]); }
+  static V gather(const Vec3* v, const std::int32_t* p) { return flume::gather(v, p); }
   static void unpack(const V& v, Vec3* out) {
     alignas(32) double c[3][4];
     _mm256_store_pd(c[0], v.x().v), _mm256_store_pd(c[1], v.y().v), _mm256_store_pd(c[2], v.z().v);

@@ -266,18 +266,21 @@ struct Pass {
     return dist2 < reach * reach;
   }
 
+  // Near pair `pair` as the side that evaluates it sees it (kAsJ: its j): that grain p, its partner
+  // q, and the image flags to take their separation with (kSecond when p is the pair's j).
+  template <bool kAsJ>
+  static std::uint8_t seen_from_side(const ContactList::Near& pair, Index& p, Index& q) {
+    p = kAsJ ? pair.j : pair.i, q = kAsJ ? pair.i : pair.j;
+    return kAsJ ? pair.image | ContactList::kSecond : pair.image;
+  }
+
   // Grains p[0..N) in N lanes.
   template <int N>
   GrainOf<typename LanesOf<N>::V> grain(const Index* p) const {
     using L = LanesOf<N>;
-    Vec3 v[N], w[N];
     double radius[N], inv_mass[N];
     for (int l = 0; l < N; ++l) radius[l] = r[p[l]], inv_mass[l] = inv_m[p[l]];
-#ifdef __AVX2__
-    if constexpr (N == 4) return {gather(vh, p), gather(wh, p), L::scalars(radius), L::scalars(inv_mass)};
-#endif
-    for (int l = 0; l < N; ++l) v[l] = vh[p[l]], w[l] = wh[p[l]];
-    return {L::vectors(v), L::vectors(w), L::scalars(radius), L::scalars(inv_mass)};
+    return {L::gather(vh, p), L::gather(wh, p), L::scalars(radius), L::scalars(inv_mass)};
   }
 
   // The touching pair of grains p and q seen from p, at separation d; spring is the pair's as
@@ -458,9 +461,9 @@ struct Pass {
     for (int l = 0; l < N; ++l) {
       const ContactList::Near& pair = near[ks[l]];
       const ContactList::Contact& c = contact[ks[l]];
-      p[l] = kAsJ ? pair.j : pair.i, q[l] = kAsJ ? pair.i : pair.j;
+      const std::uint8_t flags = seen_from_side<kAsJ>(pair, p[l], q[l]);
       // as the test found it: a few operations, not 40 bytes a pair kept
-      d[l] = shifts.separation(x[p[l]], x[q[l]], kAsJ ? pair.image | ContactList::kSecond : pair.image);
+      d[l] = shifts.separation(x[p[l]], x[q[l]], flags);
       const Vec3 record = ContactList::spring_of(c.shear_m, c.found_touching_in(last_pass));  // i holds it
       spring[l] = kAsJ ? Vec3(-record) : record;
     }
@@ -477,14 +480,12 @@ struct Pass {
   template <bool kAsJ>
   [[gnu::always_inline]] ShareOf<Vec3x4> lanes_law_of_four(const std::int32_t* ks, Index (&p)[4], Index (&q)[4],
                                                            Vec3x4& spring_lanes) const {
+    static_assert(offsetof(ContactList::Contact, shear_m) == 8 && sizeof(ContactList::Contact) == 32);
     const double* t[4];    // each pair's shifts: of p, then (t + 4) of q
     const double* rec[4];  // each pair's record: its pass number and padding (8 bytes), then the spring
     for (int l = 0; l < 4; ++l) {
-      const ContactList::Near& pair = near[ks[l]];
-      p[l] = kAsJ ? pair.j : pair.i, q[l] = kAsJ ? pair.i : pair.j;
-      t[l] = shifts.rows(kAsJ ? pair.image | ContactList::kSecond : pair.image);
+      t[l] = shifts.rows(seen_from_side<kAsJ>(near[ks[l]], p[l], q[l]));
       rec[l] = reinterpret_cast<const double*>(&contact[ks[l]]);
-      static_assert(offsetof(ContactList::Contact, shear_m) == 8 && sizeof(ContactList::Contact) == 32);
     }
     Lanes4 tpx, tpy, tqx, tqy;
     gather_pairs(t[0], t[1], t[2], t[3], tpx, tpy);
