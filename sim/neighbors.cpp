@@ -120,6 +120,96 @@ Grid make_grid(const Model& model, const State& s) {
   return g;
 }
 
+// The grain pairs of a contiguous range of grains, as their i, in pair order, and their wall pairs,
+// in grain order: what a thread of the search finds, or what a checkpoint restores (one range of
+// every grain). lay_out_lists puts the parts together.
+struct ListPart {
+  std::size_t p0 = 0, p1 = 0;        // the grains [p0, p1)
+  std::vector<std::int32_t> first;   // (p1 - p0 + 1): grain p's pairs are [first[p - p0], first[p - p0 + 1]) of the part's
+  std::vector<Index> j;
+  std::vector<std::uint8_t> image;   // ContactList::image_flags
+  struct Spring {                    // a pair given a spring: touching
+    std::int32_t pair;               // its place in the part
+    Index i;
+    Vec3 shear_m;
+  };
+  std::vector<Spring> springs;       // in pair order
+  std::vector<Index> wall_p;         // the grain-wall pairs, in grain order
+  std::vector<std::int16_t> wall;
+  std::vector<Vec3> wall_shear_m;
+};
+
+// The pass's lists (index_contact_lists) from the parts of consecutive ranges of grains, which
+// together hold every grain: each part is laid out at the place the parts before it give, by the
+// thread of its number where there is one a part.
+void lay_out_lists(State& s, const std::vector<ListPart>& parts) {
+  const std::size_t n = s.size(), count = parts.size();
+  ContactList& C = s.contacts;
+  WallPairList& W = s.wall_pairs;
+  // Where each part's pairs, springs and wall pairs go.
+  std::vector<std::int32_t> pairs_before(count + 1, 0), springs_before(count + 1, 0), walls_before(count + 1, 0);
+  for (std::size_t k = 0; k < count; ++k) {
+    pairs_before[k + 1] = pairs_before[k] + std::int32_t(parts[k].j.size());
+    springs_before[k + 1] = springs_before[k] + std::int32_t(parts[k].springs.size());
+    walls_before[k + 1] = walls_before[k] + std::int32_t(parts[k].wall_p.size());
+  }
+  C.first.resize(n + 1), C.first[n] = pairs_before[count];
+  C.j.resize(std::size_t(pairs_before[count])), C.image.resize(C.j.size()), C.near_of.resize(C.j.size());
+  // Until update_near_pairs chooses the near pairs, those given a spring (touching) stand for
+  // them, with their contacts, as the pairs the choice takes the contacts from.
+  C.near.resize(std::size_t(springs_before[count])), C.contact.resize(C.near.size());
+  C.passes = 1;
+  W.p.resize(std::size_t(walls_before[count])), W.wall.resize(W.p.size()), W.shear.resize(W.p.size());
+  W.force.assign(W.p.size(), Vec3::Zero()), W.touching.resize(W.p.size()), W.start.resize(n + 1), W.start[n] = walls_before[count];
+  std::vector<std::int64_t> reach(count, 0), wrapped_until(count, 0), wrapped_from(count, std::int64_t(n));
+  auto lay_out = [&](std::size_t k) {
+    const ListPart& P = parts[k];
+    const std::int32_t at = pairs_before[k];
+    for (std::size_t p = P.p0; p < P.p1; ++p) {
+      C.first[p] = at + P.first[p - P.p0];
+      for (std::int32_t a = P.first[p - P.p0]; a < P.first[p - P.p0 + 1]; ++a) {
+        if (ContactList::image_x(P.image[a]) == 0) {
+          reach[k] = std::max<std::int64_t>(reach[k], P.j[a] - std::int64_t(p));
+        } else {
+          wrapped_until[k] = std::max<std::int64_t>(wrapped_until[k], std::int64_t(p) + 1);
+          wrapped_from[k] = std::min<std::int64_t>(wrapped_from[k], P.j[a]);
+        }
+      }
+    }
+    std::copy(P.j.begin(), P.j.end(), C.j.begin() + at);
+    std::copy(P.image.begin(), P.image.end(), C.image.begin() + at);
+    std::fill_n(C.near_of.begin() + at, P.j.size(), -1);
+    for (std::size_t u = 0; u < P.springs.size(); ++u) {
+      const ListPart::Spring& sp = P.springs[u];
+      const std::int32_t a = at + sp.pair, near = springs_before[k] + std::int32_t(u);
+      C.near_of[a] = near;
+      C.near[near] = {a, sp.i, C.j[a], C.image[a]};
+      C.contact[near] = {C.passes, sp.shear_m};
+    }
+    const std::int32_t wall_at = walls_before[k];
+    std::copy(P.wall_p.begin(), P.wall_p.end(), W.p.begin() + wall_at);
+    std::copy(P.wall.begin(), P.wall.end(), W.wall.begin() + wall_at);
+    std::copy(P.wall_shear_m.begin(), P.wall_shear_m.end(), W.shear.begin() + wall_at);
+    for (std::size_t w = 0; w < P.wall_p.size(); ++w) W.touching[std::size_t(wall_at) + w] = !P.wall_shear_m[w].isZero(0.0);
+    for (std::size_t p = P.p0, w = 0; p < P.p1; ++p) {
+      while (w < P.wall_p.size() && P.wall_p[w] < Index(p)) ++w;
+      W.start[p] = wall_at + std::int32_t(w);
+    }
+  };
+  Team& team = Team::current();
+  if (std::size_t(team.size()) == count) {
+    team.run([&](int thread) { lay_out(std::size_t(thread)); });
+  } else {
+    for (std::size_t k = 0; k < count; ++k) lay_out(k);
+  }
+  C.local_reach = *std::max_element(reach.begin(), reach.end());
+  C.wrapped_until = *std::max_element(wrapped_until.begin(), wrapped_until.end());
+  C.wrapped_from = *std::min_element(wrapped_from.begin(), wrapped_from.end());
+  // Not indexed by grain: the next update_near_pairs chooses the near pairs.
+  C.near_first.clear();
+  C.near_gap_m = std::numeric_limits<double>::infinity();
+}
+
 // The near pairs: the touching ones, and those whose gap is now under gap_m (every pair when gap_m
 // is infinite). Each takes its contact from the near pairs it replaces: a touching pair is near in
 // both. Chosen by every thread at once, each for a contiguous range of grains, into lists of its
@@ -256,49 +346,29 @@ ImageShifts::ImageShifts(const Model& model) {
 }
 
 void index_contact_lists(State& s, const PairRecords& P) {
+  // One part of every grain. Pair order groups the pairs by i, keeping the given order within a
+  // grain (a checkpoint gives them grouped already, so the order is its).
   const std::size_t n = s.size();
-  ContactList& C = s.contacts;
-  C.first.assign(n + 1, 0);
-  for (std::size_t k = 0; k < P.size(); ++k) ++C.first[P.i[k] + 1];
-  for (std::size_t p = 0; p < n; ++p) C.first[p + 1] += C.first[p];
-  // Pair order groups the pairs by i, keeping the given order within a grain (a search and a
-  // checkpoint give them grouped already, so the order is theirs).
-  const std::size_t pairs = P.size();
-  C.j.resize(pairs), C.image.resize(pairs);
-  // Until update_near_pairs chooses the near pairs, those given a spring (touching) stand for
-  // them, with their contacts, as the pairs the choice takes the contacts from.
-  C.near.clear(), C.contact.clear(), C.near_of.assign(pairs, -1);
-  C.passes = 1;
-  std::vector<std::int32_t> fill(C.first.begin(), C.first.end() - 1);
-  for (std::size_t k = 0; k < pairs; ++k) {
-    const std::int32_t a = fill[P.i[k]]++;
-    C.j[a] = P.j[k];
-    C.image[a] = ContactList::image_flags(P.image_x[k], P.image_y[k]);
-    if (P.shear[k].isZero(0.0)) continue;
-    C.near_of[a] = std::int32_t(C.near.size());
-    C.near.push_back({a, P.i[k], C.j[a], C.image[a]});
-    C.contact.push_back({C.passes, P.shear[k]});
+  std::vector<ListPart> parts(1);
+  ListPart& part = parts[0];
+  part.p0 = 0, part.p1 = n;
+  part.first.assign(n + 1, 0);
+  for (std::size_t k = 0; k < P.size(); ++k) ++part.first[P.i[k] + 1];
+  for (std::size_t p = 0; p < n; ++p) part.first[p + 1] += part.first[p];
+  part.j.resize(P.size()), part.image.resize(P.size());
+  std::vector<std::int32_t> fill(part.first.begin(), part.first.end() - 1), place(P.size());
+  for (std::size_t k = 0; k < P.size(); ++k) {
+    const std::int32_t a = place[k] = fill[P.i[k]]++;
+    part.j[a] = P.j[k];
+    part.image[a] = ContactList::image_flags(P.image_x[k], P.image_y[k]);
   }
-  C.local_reach = 0, C.wrapped_until = 0, C.wrapped_from = std::int64_t(n);
-  for (std::size_t p = 0; p < n; ++p)
-    for (std::int32_t k = C.first[p]; k < C.first[p + 1]; ++k) {
-      if (ContactList::image_x(C.image[k]) == 0) {
-        C.local_reach = std::max<std::int64_t>(C.local_reach, C.j[k] - std::int64_t(p));
-      } else {
-        C.wrapped_until = std::max<std::int64_t>(C.wrapped_until, std::int64_t(p) + 1);
-        C.wrapped_from = std::min<std::int64_t>(C.wrapped_from, C.j[k]);
-      }
-    }
+  for (std::size_t k = 0; k < P.size(); ++k)
+    if (!P.shear[k].isZero(0.0)) part.springs.push_back({place[k], P.i[k], P.shear[k]});
+  std::sort(part.springs.begin(), part.springs.end(),
+            [](const ListPart::Spring& a, const ListPart::Spring& b) { return a.pair < b.pair; });
   WallPairList& W = s.wall_pairs;
-  W.force.assign(W.size(), Vec3::Zero());
-  W.touching.resize(W.size());
-  for (std::size_t k = 0; k < W.size(); ++k) W.touching[k] = !W.shear[k].isZero(0.0);
-  W.start.assign(n + 1, 0);
-  for (std::size_t k = 0; k < W.size(); ++k) ++W.start[W.p[k] + 1];
-  for (std::size_t p = 0; p < n; ++p) W.start[p + 1] += W.start[p];
-  // Not indexed by grain: the next update_near_pairs chooses the near pairs.
-  C.near_first.clear();
-  C.near_gap_m = std::numeric_limits<double>::infinity();
+  part.wall_p.swap(W.p), part.wall.swap(W.wall), part.wall_shear_m.swap(W.shear);
+  lay_out_lists(s, parts);
 }
 
 PairRecords grain_pairs(const State& s) {
@@ -415,13 +485,24 @@ void rebuild_neighbors(const Model& model, State& s) {
     permute_grains(s, order);
   }
 
-  // 5. Grain pairs: each thread scans a contiguous range of grains; the per-thread lists are
-  //    joined in order, so the list is the same whatever the thread count.
+  // 5. Grain pairs and grain-wall pairs within the skin: each thread scans a contiguous range of
+  //    grains into a part of its own; the parts are laid out in order, each by its thread, so the
+  //    lists are the same whatever the thread count. Joined into one list of every pair, which one
+  //    thread then laid out again, with the wall pairs found by that thread too, the EX scene's
+  //    builds took 2.2 ms each on 2 threads against 1.8 (BENCHMARKS.md, session 34).
   const double skin = model.skin_m;
+  std::vector<Vec3> wlo(model.walls.size()), whi(model.walls.size());
+  std::vector<std::uint8_t> wall_active(model.walls.size());
+  for (std::size_t w = 0; w < model.walls.size(); ++w) {
+    wall_box_at(model.walls[w], s.t_s, wlo[w], whi[w]);
+    wall_active[w] = model.walls[w].active(s.t_s);
+  }
   Team& team = Team::current();
-  std::vector<PairRecords> parts(team.size());
+  std::vector<ListPart> parts(std::size_t(team.size()));
   team.run([&](int thread) {
-    PairRecords& part = parts[thread];
+    ListPart& part = parts[std::size_t(thread)];
+    part.p0 = first_of_range(n, thread, team.size()), part.p1 = first_of_range(n, thread + 1, team.size());
+    part.first.resize(part.p1 - part.p0 + 1);
     // Plain pointers and values: the image flags are bytes, whose stores may alias anything read
     // through s or a reference (see index_near_pairs).
     const Vec3* x = s.x_m.data();
@@ -436,9 +517,9 @@ void rebuild_neighbors(const Model& model, State& s) {
       std::uint8_t image;
     };
     thread_local std::vector<Partner> partners;
-    for (std::size_t pi = first_of_range(n, thread, team.size()), end = first_of_range(n, thread + 1, team.size());
-         pi < end; ++pi) {
+    for (std::size_t pi = part.p0; pi < part.p1; ++pi) {
       const Index i = Index(pi);
+      part.first[pi - part.p0] = std::int32_t(part.j.size());
       const Vec3 xi = x[i];
       const double ri = r[i];
       const int c[3] = {g.cell_of(xi, 0), g.cell_of(xi, 1), g.cell_of(xi, 2)};
@@ -473,45 +554,27 @@ void rebuild_neighbors(const Model& model, State& s) {
             found += (xi - (x[jj] + shift)).squaredNorm() < reach * reach;
           }
         }
+      // A pair found in the history keeps its spring (never zero there), as i sees it.
+      const std::size_t at = part.j.size();
+      part.j.resize(at + found), part.image.resize(at + found);
       for (std::size_t f = 0; f < found; ++f) {
         const auto [jj, image] = partners[f];
-        Vec3 sh = Vec3::Zero();
+        part.j[at + f] = jj, part.image[at + f] = image;
+        Vec3 sh;
         const GrainId a = s.id[i], b = s.id[jj];
-        if (pair_hist.find(std::min(a, b), std::max(a, b), sh) && a > b) sh = -sh;
-        part.i.push_back(i);
-        part.j.push_back(jj);
-        part.image_x.push_back(std::int8_t(ContactList::image_x(image)));
-        part.image_y.push_back(std::int8_t(ContactList::image_y(image)));
-        part.shear.push_back(sh);
+        if (pair_hist.find(std::min(a, b), std::max(a, b), sh))
+          part.springs.push_back({std::int32_t(at + f), i, a > b ? Vec3(-sh) : sh});
+      }
+      for (std::size_t w = 0; w < wlo.size(); ++w) {
+        if (!wall_active[w] || box_distance_squared(xi, wlo[w], whi[w]) >= (ri + skin_m) * (ri + skin_m)) continue;
+        Vec3 sh = Vec3::Zero();
+        wall_hist.find(s.id[i], std::uint32_t(w), sh);
+        part.wall_p.push_back(i), part.wall.push_back(std::int16_t(w)), part.wall_shear_m.push_back(sh);
       }
     }
+    part.first[part.p1 - part.p0] = std::int32_t(part.j.size());
   });
-  PairRecords L;
-  for (auto& part : parts) {
-    L.i.insert(L.i.end(), part.i.begin(), part.i.end());
-    L.j.insert(L.j.end(), part.j.begin(), part.j.end());
-    L.image_x.insert(L.image_x.end(), part.image_x.begin(), part.image_x.end());
-    L.image_y.insert(L.image_y.end(), part.image_y.begin(), part.image_y.end());
-    L.shear.insert(L.shear.end(), part.shear.begin(), part.shear.end());
-  }
-  // 6. Grain-wall pairs within the skin.
-  std::vector<Vec3> wlo(model.walls.size()), whi(model.walls.size());
-  for (std::size_t w = 0; w < model.walls.size(); ++w) wall_box_at(model.walls[w], s.t_s, wlo[w], whi[w]);
-  WallPairList& WL = s.wall_pairs;
-  WL.p.clear(), WL.wall.clear(), WL.shear.clear();
-  for (std::size_t p = 0; p < n; ++p) {
-    for (std::size_t w = 0; w < model.walls.size(); ++w) {
-      if (!model.walls[w].active(s.t_s)) continue;
-      const double reach = s.r_m[p] + skin;
-      if (box_distance_squared(s.x_m[p], wlo[w], whi[w]) >= reach * reach) continue;
-      Vec3 sh = Vec3::Zero();
-      wall_hist.find(s.id[p], std::uint32_t(w), sh);
-      WL.p.push_back(Index(p));
-      WL.wall.push_back(std::int16_t(w));
-      WL.shear.push_back(sh);
-    }
-  }
-  index_contact_lists(s, L);
+  lay_out_lists(s, parts);
 
   s.x_at_build_m = s.x_m;
   s.t_at_build_s = s.t_s;
