@@ -417,6 +417,10 @@ SinceBuild since_build(const State& s) {
   return {std::sqrt(farthest2_m2), 0.5 * (hi - lo)};
 }
 
+// How much farther apart than touching a pair found in a build is still looked up in the history [m]:
+// far more than the rounding of a distance between grains within 8 m (about 1e-15 m).
+constexpr double kTouchRoom_m = 1e-9;
+
 void rebuild_neighbors(const Model& model, State& s) {
   // 1. Wrap periodic coordinates back into the box.
   for (std::size_t p = 0; p < s.size(); ++p) {
@@ -515,6 +519,7 @@ void rebuild_neighbors(const Model& model, State& s) {
     struct Partner {
       Index j;
       std::uint8_t image;
+      double dist2_m2;  // the squared distance of the centres
     };
     thread_local std::vector<Partner> partners;
     for (std::size_t pi = part.p0; pi < part.p1; ++pi) {
@@ -550,16 +555,24 @@ void rebuild_neighbors(const Model& model, State& s) {
           Partner* out = partners.data();
           for (std::int32_t jj = j0; jj < j1; ++jj) {
             const double reach = ri + r[jj] + skin_m;
-            out[found] = {jj, image};
-            found += (xi - (x[jj] + shift)).squaredNorm() < reach * reach;
+            const double dist2 = (xi - (x[jj] + shift)).squaredNorm();
+            out[found] = {jj, image, dist2};
+            found += dist2 < reach * reach;
           }
         }
-      // A pair found in the history keeps its spring (never zero there), as i sees it.
+      // A pair found in the history keeps its spring (never zero there), as i sees it. Only a pair
+      // that touches where the grains are now can use one: the pass after a build tests the pairs
+      // there, and releases the spring of a pair it finds apart (ContactList::Contact). So the
+      // history is looked up for those pairs only, with room for rounding: one listed pair in nine
+      // in the EX scene, whose search then took 1,050-1,085 us a build against 1,200-1,230 on 2
+      // threads (BENCHMARKS.md, session 34).
       const std::size_t at = part.j.size();
       part.j.resize(at + found), part.image.resize(at + found);
       for (std::size_t f = 0; f < found; ++f) {
-        const auto [jj, image] = partners[f];
+        const auto [jj, image, dist2] = partners[f];
         part.j[at + f] = jj, part.image[at + f] = image;
+        const double touch = ri + r[jj] + kTouchRoom_m;
+        if (dist2 >= touch * touch) continue;
         Vec3 sh;
         const GrainId a = s.id[i], b = s.id[jj];
         if (pair_hist.find(std::min(a, b), std::max(a, b), sh))
