@@ -141,7 +141,8 @@ struct ListPart {
 
 // The pass's lists (index_contact_lists) from the parts of consecutive ranges of grains, which
 // together hold every grain: each part is laid out at the place the parts before it give, by the
-// thread of its number where there is one a part.
+// thread of its number when there are as many parts as threads (a search's), else by the caller (a
+// checkpoint's one part).
 void lay_out_lists(State& s, const std::vector<ListPart>& parts) {
   const std::size_t n = s.size(), count = parts.size();
   ContactList& C = s.contacts;
