@@ -357,16 +357,15 @@ void index_contact_lists(State& s, const PairRecords& P) {
   for (std::size_t k = 0; k < P.size(); ++k) ++part.first[P.i[k] + 1];
   for (std::size_t p = 0; p < n; ++p) part.first[p + 1] += part.first[p];
   part.j.resize(P.size()), part.image.resize(P.size());
-  std::vector<std::int32_t> fill(part.first.begin(), part.first.end() - 1), place(P.size());
+  std::vector<std::int32_t> fill(part.first.begin(), part.first.end() - 1), given(P.size());
   for (std::size_t k = 0; k < P.size(); ++k) {
-    const std::int32_t a = place[k] = fill[P.i[k]]++;
+    const std::int32_t a = fill[P.i[k]]++;
+    given[a] = std::int32_t(k);  // pair a is the checkpoint's k
     part.j[a] = P.j[k];
     part.image[a] = ContactList::image_flags(P.image_x[k], P.image_y[k]);
   }
-  for (std::size_t k = 0; k < P.size(); ++k)
-    if (!P.shear[k].isZero(0.0)) part.springs.push_back({place[k], P.i[k], P.shear[k]});
-  std::sort(part.springs.begin(), part.springs.end(),
-            [](const ListPart::Spring& a, const ListPart::Spring& b) { return a.pair < b.pair; });
+  for (std::int32_t a = 0; a < std::int32_t(P.size()); ++a)  // in pair order
+    if (const std::size_t k = std::size_t(given[a]); !P.shear[k].isZero(0.0)) part.springs.push_back({a, P.i[k], P.shear[k]});
   WallPairList& W = s.wall_pairs;
   part.wall_p.swap(W.p), part.wall.swap(W.wall), part.wall_shear_m.swap(W.shear);
   lay_out_lists(s, parts);
@@ -514,9 +513,9 @@ void rebuild_neighbors(const Model& model, State& s) {
     const double* r = s.r_m.data();
     const std::int32_t* cell_first = cell_start.data();
     const double skin_m = skin;
-    // The partners of one grain within the skin, with their image flags, in the order found: each
-    // candidate is written, and kept when within (no branch on it to mispredict: about half the
-    // candidates are), then recorded.
+    // The partners of one grain within the skin, with their image flags and distances, in the order
+    // found: each candidate is written, and kept when within (no branch on it to mispredict: about
+    // half the candidates are), then recorded.
     struct Partner {
       Index j;
       std::uint8_t image;
