@@ -1,6 +1,7 @@
 // The threads that share the engine's passes (sim/team.hpp): a job runs once on each thread and
 // is done when run returns, a barrier lets no thread past before all have come, a wait for a
-// thread's mark sees what it wrote before, and the team follows OpenMP's thread count.
+// thread's mark sees what it wrote before, and the team follows OpenMP's thread count; and the
+// benchmark's placement of threads on processors.
 #include <catch2/catch.hpp>
 #include <omp.h>
 #include <sched.h>
@@ -11,6 +12,7 @@
 #include <vector>
 
 #include "sim/team.hpp"
+#include "tools/bench_util.hpp"
 
 using namespace flume;
 
@@ -130,4 +132,25 @@ TEST_CASE("each worker runs where OpenMP puts the thread of its number", "[team]
     INFO("thread " << t << ": OpenMP's on " << CPU_COUNT(&openmp[t]) << " CPUs, the team's on " << CPU_COUNT(&team[t]));
     CHECK(CPU_EQUAL(&openmp[t], &team[t]));
   }
+}
+
+// The benchmark's placement (tools/bench_util.hpp): what a thread keeps, threads it starts later
+// keep too, so that on one thread the engine and LIGGGHTS' rank get the same processor.
+TEST_CASE("a thread kept to its first processors passes them on to the threads it starts", "[team][bench]") {
+  std::thread([] {
+    cpu_set_t before;
+    REQUIRE(sched_getaffinity(0, sizeof before, &before) == 0);
+    const int allowed = CPU_COUNT(&before);
+    int lowest = 0;
+    while (!CPU_ISSET(lowest, &before)) ++lowest;
+    CHECK(keep_first_cpus(allowed + 1) == allowed);  // no fewer than asked for: nothing changes
+    cpu_set_t now;
+    sched_getaffinity(0, sizeof now, &now);
+    CHECK(CPU_EQUAL(&now, &before));
+    REQUIRE(keep_first_cpus(1) == 1);
+    cpu_set_t child;
+    std::thread([&] { sched_getaffinity(0, sizeof child, &child); }).join();
+    CHECK(CPU_COUNT(&child) == 1);
+    CHECK(CPU_ISSET(lowest, &child));
+  }).join();
 }

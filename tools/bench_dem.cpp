@@ -255,6 +255,12 @@ double time_liggghts(const Bed& bed, int steps, int ranks, const fs::path& dir) 
 int bench_dem(const BenchDemOptions& opt) {
   if (opt.threads > 0) omp_set_num_threads(opt.threads);
   const int threads = omp_get_max_threads();
+  // On one thread, both codes on the same processor: mpirun binds its one rank to the first core it
+  // is given, and the engine's thread would go wherever the kernel put it, on a VM whose two
+  // processors did not always run at one speed (one ran 24 % slower for a while, BENCHMARKS.md,
+  // session 35). More threads are left as they are: mpirun binds ranks to cores, and two processors
+  // may be one core.
+  if (threads == 1) keep_first_cpus(1);
   if (!opt.bed_path.empty()) {  // a folder that is not there is found now, not after minutes of settling
     const fs::path folder = fs::absolute(opt.bed_path).parent_path();
     if (!fs::is_directory(folder))

@@ -1,6 +1,7 @@
 #pragma once
 // `flume bench dem`: one settled bed stepped by this engine and by LIGGGHTS, side by side, on
-// the same machine in one run, from the same grain positions and with the same contact law.
+// the same machine in one run, from the same grain positions and with the same contact law (on one
+// thread, both on the same processor).
 #include <string>
 
 namespace flume {

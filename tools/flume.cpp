@@ -163,7 +163,7 @@ int main(int argc, char** argv) {
                                                 "periodic in x and y) in this engine and in LIGGGHTS, side by side.");
   bdem->add_option("-n,--particles", bopt.particles, "grains in the bed")->capture_default_str();
   bdem->add_option("-s,--steps", bopt.steps, "timed steps per run")->capture_default_str();
-  bdem->add_option("-t,--threads", bopt.threads, "engine threads = LIGGGHTS MPI ranks (default: all cores)");
+  bdem->add_option("-t,--threads", bopt.threads, "engine threads = LIGGGHTS MPI ranks (default: all cores; 1: both on the same processor)");
   bdem->add_option("-r,--repeats", bopt.repeats, "alternating runs of each code (medians reported)")->capture_default_str();
   bool no_lig = false;
   bdem->add_flag("--no-liggghts", no_lig, "time this engine only");
