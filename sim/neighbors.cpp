@@ -13,6 +13,30 @@ namespace {
 // Where thread `thread` of `threads` begins, when n grains are shared evenly in contiguous ranges.
 std::size_t first_of_range(std::size_t n, int thread, int threads) { return n * std::size_t(thread) / std::size_t(threads); }
 
+// The bounds of grains' velocities, componentwise: the near pairs' frame is their middle
+// (State::frame_m_s), taken where the near pairs are chosen.
+struct VelocityBounds {
+  Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  void take(const std::vector<Vec3>& v_m_s, std::size_t p0, std::size_t p1) {
+    Vec3 l = lo, h = hi;  // in registers: the velocities' stores may alias the bounds
+    for (std::size_t p = p0; p < p1; ++p) l = l.cwiseMin(v_m_s[p]), h = h.cwiseMax(v_m_s[p]);
+    lo = l, hi = h;
+  }
+  void take(const VelocityBounds& o) { lo = lo.cwiseMin(o.lo), hi = hi.cwiseMax(o.hi); }
+  // None for no grains or no velocities (bounds still infinite), or for a diverging run (until it stops).
+  Vec3 frame_m_s() const {
+    const Vec3 middle = 0.5 * (lo + hi);
+    return middle.allFinite() ? middle : Vec3::Zero();
+  }
+};
+
+// Whether a pair apart, dist2_m2 the square of its centres' distance, is near for the gap gap_m
+// (infinite: every pair).
+inline bool within_gap(double dist2_m2, double ri_m, double rj_m, double gap_m) {
+  const double reach_m = ri_m + rj_m + gap_m;
+  return dist2_m2 < reach_m * reach_m;
+}
+
 double max_wall_travel(const Model& model, double t0, double t1) {
   double travel = 0;
   for (const auto& w : model.walls) travel = std::max(travel, (w.offset_m(t1) - w.offset_m(t0)).norm());
@@ -134,6 +158,10 @@ struct ListPart {
     Vec3 shear_m;
   };
   std::vector<Spring> springs;       // in pair order
+  // The near pairs, where the search chose them too (near_first is empty otherwise): their places in
+  // the part, in pair order, grain p's [near_first[p - p0], near_first[p - p0 + 1]).
+  std::vector<std::int32_t> near, near_first;
+  VelocityBounds velocities;         // of the part's grains, where the search chose
   std::vector<Index> wall_p;         // the grain-wall pairs, in grain order
   std::vector<std::int16_t> wall;
   std::vector<Vec3> wall_shear_m;
@@ -142,24 +170,26 @@ struct ListPart {
 // The pass's lists (index_contact_lists) from the parts of consecutive ranges of grains, which
 // together hold every grain: each part is laid out at the place the parts before it give, by the
 // thread of its number when there are as many parts as threads (a search's), else by the caller (a
-// checkpoint's one part).
+// checkpoint's one part). Where the parts hold their near pairs (a search's), those are the near
+// pairs, each touching one with its spring; else those given a spring stand for them until
+// update_near_pairs chooses.
 void lay_out_lists(State& s, const std::vector<ListPart>& parts) {
   const std::size_t n = s.size(), count = parts.size();
   ContactList& C = s.contacts;
   WallPairList& W = s.wall_pairs;
   // Where each part's pairs, springs and wall pairs go.
-  std::vector<std::int32_t> pairs_before(count + 1, 0), springs_before(count + 1, 0), walls_before(count + 1, 0);
+  const bool chosen = !parts.empty() && !parts[0].near_first.empty();
+  std::vector<std::int32_t> pairs_before(count + 1, 0), near_before(count + 1, 0), walls_before(count + 1, 0);
   for (std::size_t k = 0; k < count; ++k) {
     pairs_before[k + 1] = pairs_before[k] + std::int32_t(parts[k].j.size());
-    springs_before[k + 1] = springs_before[k] + std::int32_t(parts[k].springs.size());
+    near_before[k + 1] = near_before[k] + std::int32_t(chosen ? parts[k].near.size() : parts[k].springs.size());
     walls_before[k + 1] = walls_before[k] + std::int32_t(parts[k].wall_p.size());
   }
   C.first.resize(n + 1), C.first[n] = pairs_before[count];
   C.j.resize(std::size_t(pairs_before[count])), C.image.resize(C.j.size()), C.near_of.resize(C.j.size());
-  // Until update_near_pairs chooses the near pairs, those given a spring (touching) stand for
-  // them, with their contacts, as the pairs the choice takes the contacts from.
-  C.near.resize(std::size_t(springs_before[count])), C.contact.resize(C.near.size());
+  C.near.resize(std::size_t(near_before[count])), C.contact.resize(C.near.size());
   C.passes = 1;
+  if (chosen) C.near_first.resize(n + 1), C.near_first[n] = near_before[count];
   W.p.resize(std::size_t(walls_before[count])), W.wall.resize(W.p.size()), W.shear.resize(W.p.size());
   W.force.assign(W.p.size(), Vec3::Zero()), W.touching.resize(W.p.size()), W.start.resize(n + 1), W.start[n] = walls_before[count];
   std::vector<std::int64_t> reach(count, 0), wrapped_until(count, 0), wrapped_from(count, std::int64_t(n));
@@ -180,12 +210,24 @@ void lay_out_lists(State& s, const std::vector<ListPart>& parts) {
     std::copy(P.j.begin(), P.j.end(), C.j.begin() + at);
     std::copy(P.image.begin(), P.image.end(), C.image.begin() + at);
     std::fill_n(C.near_of.begin() + at, P.j.size(), -1);
-    for (std::size_t u = 0; u < P.springs.size(); ++u) {
-      const ListPart::Spring& sp = P.springs[u];
-      const std::int32_t a = at + sp.pair, near = springs_before[k] + std::int32_t(u);
-      C.near_of[a] = near;
-      C.near[near] = {a, sp.i, C.j[a], C.image[a]};
-      C.contact[near] = {C.passes, sp.shear_m};
+    // A near pair given a spring touches (as of pass 1, C.passes), the others are apart.
+    auto lay_out_near = [&](std::int32_t place, std::int32_t a, Index i, const ListPart::Spring* spring) {
+      C.near_of[a] = place;
+      C.near[place] = {a, i, C.j[a], C.image[a]};
+      C.contact[place] = spring ? ContactList::Contact{C.passes, spring->shear_m} : ContactList::Contact{0, Vec3::Zero()};
+    };
+    if (chosen) {
+      std::size_t u = 0;  // the springs, in pair order too
+      for (std::size_t p = P.p0; p < P.p1; ++p) {
+        C.near_first[p] = near_before[k] + P.near_first[p - P.p0];
+        for (std::int32_t m = P.near_first[p - P.p0]; m < P.near_first[p - P.p0 + 1]; ++m) {
+          const bool touching = u < P.springs.size() && P.springs[u].pair == P.near[m];
+          lay_out_near(near_before[k] + m, at + P.near[m], Index(p), touching ? &P.springs[u++] : nullptr);
+        }
+      }
+    } else {
+      for (std::size_t u = 0; u < P.springs.size(); ++u)
+        lay_out_near(near_before[k] + std::int32_t(u), at + P.springs[u].pair, P.springs[u].i, &P.springs[u]);
     }
     const std::int32_t wall_at = walls_before[k];
     std::copy(P.wall_p.begin(), P.wall_p.end(), W.p.begin() + wall_at);
@@ -206,9 +248,10 @@ void lay_out_lists(State& s, const std::vector<ListPart>& parts) {
   C.local_reach = *std::max_element(reach.begin(), reach.end());
   C.wrapped_until = *std::max_element(wrapped_until.begin(), wrapped_until.end());
   C.wrapped_from = *std::min_element(wrapped_from.begin(), wrapped_from.end());
-  // Not indexed by grain: the next update_near_pairs chooses the near pairs.
-  C.near_first.clear();
-  C.near_gap_m = std::numeric_limits<double>::infinity();
+  if (!chosen) {  // not indexed by grain: the next update_near_pairs chooses the near pairs
+    C.near_first.clear();
+    C.near_gap_m = std::numeric_limits<double>::infinity();
+  }
 }
 
 // The near pairs: the touching ones, and those whose gap is now under gap_m (every pair when gap_m
@@ -227,10 +270,8 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   const int threads = team.size();
   auto first_grain = [&](int thread) { return first_of_range(n, thread, threads); };
   std::vector<std::int64_t> before(threads + 1, 0);  // near pairs in the ranges before each
-  // The bounds of the grains' velocities, componentwise, in each range: the frame is their middle.
   const bool with_velocities = s.v_half_m_s.size() == n;
-  std::vector<Vec3> v_lo(threads, Vec3::Constant(std::numeric_limits<double>::infinity()));
-  std::vector<Vec3> v_hi(threads, -v_lo[0]);
+  std::vector<VelocityBounds> velocities(threads);  // of each range's grains
   C.near_first.resize(n + 1);
   C.near_first[0] = 0;
   C.chosen.resize(std::size_t(threads));
@@ -266,8 +307,7 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
         const std::int32_t was = near_of[k];
         const bool touching = was >= 0 && contact[was].found_touching_in(passes);  // as ContactList::touching
         const Index q = j[k];
-        const double reach = r[p] + r[q] + gap;
-        if (!touching && !every && image_shifts.separation(x[p], x[q], image[k]).squaredNorm() >= reach * reach) {
+        if (!touching && !every && !within_gap(image_shifts.separation(x[p], x[q], image[k]).squaredNorm(), r[p], r[q], gap)) {
           near_of[k] = -1;
           continue;
         }
@@ -278,17 +318,10 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
       near_first[p + 1] = count;  // within the range, for now
     }
     before[thread + 1] = count;
-    if (with_velocities) {
-      Vec3 lo = v_lo[thread], hi = v_hi[thread];  // in registers: the vectors' elements may alias the velocities
-      for (std::size_t p = p0; p < p1; ++p) lo = lo.cwiseMin(s.v_half_m_s[p]), hi = hi.cwiseMax(s.v_half_m_s[p]);
-      v_lo[thread] = lo, v_hi[thread] = hi;
-    }
+    if (with_velocities) velocities[std::size_t(thread)].take(s.v_half_m_s, p0, p1);
   });
-  for (int thread = 1; thread < threads; ++thread)
-    v_lo[0] = v_lo[0].cwiseMin(v_lo[thread]), v_hi[0] = v_hi[0].cwiseMax(v_hi[thread]);
-  // None for no grains or no velocities (bounds still infinite), or for a diverging run (until it stops).
-  const Vec3 middle = 0.5 * (v_lo[0] + v_hi[0]);
-  s.frame_m_s = middle.allFinite() ? middle : Vec3::Zero();
+  for (int thread = 1; thread < threads; ++thread) velocities[0].take(velocities[std::size_t(thread)]);
+  s.frame_m_s = velocities[0].frame_m_s();
   for (int thread = 0; thread < threads; ++thread) before[thread + 1] += before[thread];
   // A list that outgrows its room gets an eighth more, not the twice as much that resize would give.
   const std::size_t count = std::size_t(before[threads]);
@@ -311,6 +344,22 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
 // The near pairs' bound holds with room for rounding (positions are known to about 1e-15 m).
 constexpr double kNearRounding_m = 1e-9;
 
+// The gap under which a pair is near, for a choice now (ContactList::near_gap_m): infinite, every
+// pair, where that would be no narrower than the lists. The gap lets the grains move kAheadPasses
+// passes at the last pass's fastest drift before the next choice. A choice tests every listed pair
+// once, which in the EX scene costs about three passes: with 16 passes the scene chose too often,
+// and with 64 its passes tested wider shells (BENCHMARKS.md, session 23). A bed at rest, with no
+// drift, takes the floor, a small part of the skin: the benchmark's bed, whose grains barely drift,
+// tested 1.49 pairs a grain with 1/1024 and 1.34 with 1/4096, which ran 2-3 % faster on 2 threads;
+// 1/16384 chose too often (session 27).
+double choice_gap_m(const Model& model, const State& s) {
+  constexpr double kAheadPasses = 32, kFloorOfSkin = 1.0 / 4096;
+  const double gap_m = std::max(2.0 * kAheadPasses * s.drift_m, kFloorOfSkin * model.skin_m) + kNearRounding_m;
+  // A listed pair is at most two skins apart (needs_rebuild).
+  const bool narrower = model.near_pairs_only && gap_m < 2.0 * model.skin_m;
+  return narrower ? gap_m : std::numeric_limits<double>::infinity();
+}
+
 }  // namespace
 
 bool near_pairs_hold(const Model& model, const State& s) {
@@ -322,17 +371,7 @@ bool near_pairs_hold(const Model& model, const State& s) {
 
 void update_near_pairs(const Model& model, State& s) {
   if (near_pairs_hold(model, s)) return;
-  // The gap lets the grains move kAheadPasses passes at the last pass's fastest drift before the
-  // next choice. A choice tests every listed pair once, which in the EX scene costs about three
-  // passes: with 16 passes the scene chose too often, and with 64 its passes tested wider shells
-  // (BENCHMARKS.md, session 23). A bed at rest, with no drift, takes the floor, a small part of
-  // the skin: the benchmark's bed, whose grains barely drift, tested 1.49 pairs a grain with 1/1024
-  // and 1.34 with 1/4096, which ran 2-3 % faster on 2 threads; 1/16384 chose too often (session 27).
-  constexpr double kAheadPasses = 32, kFloorOfSkin = 1.0 / 4096;
-  const double gap_m = std::max(2.0 * kAheadPasses * s.drift_m, kFloorOfSkin * model.skin_m) + kNearRounding_m;
-  // A listed pair is at most two skins apart (needs_rebuild).
-  const bool narrower = model.near_pairs_only && gap_m < 2.0 * model.skin_m;
-  index_near_pairs(model, s, narrower ? gap_m : std::numeric_limits<double>::infinity());
+  index_near_pairs(model, s, choice_gap_m(model, s));
 }
 
 ImageShifts::ImageShifts(const Model& model) {
@@ -501,12 +540,19 @@ void rebuild_neighbors(const Model& model, State& s) {
     wall_box_at(model.walls[w], s.t_s, wlo[w], whi[w]);
     wall_active[w] = model.walls[w].active(s.t_s);
   }
+  // The search chooses the near pairs as well, from the distances it has, as index_near_pairs would
+  // right after it: the pairs given a spring, and those within the gap. That choice tested every
+  // pair again: 292 us of the 1.8 ms of a build in the EX scene on 2 threads (BENCHMARKS.md,
+  // session 34); a build of the bench's bed took 1,765-1,822 us with it and 1,622-1,635 without
+  // (session 35).
+  const double gap_m = choice_gap_m(model, s);
+  const bool with_velocities = s.v_half_m_s.size() == n;
   Team& team = Team::current();
   std::vector<ListPart> parts(std::size_t(team.size()));
   team.run([&](int thread) {
     ListPart& part = parts[std::size_t(thread)];
     part.p0 = first_of_range(n, thread, team.size()), part.p1 = first_of_range(n, thread + 1, team.size());
-    part.first.resize(part.p1 - part.p0 + 1);
+    part.first.resize(part.p1 - part.p0 + 1), part.near_first.resize(part.first.size());
     // Plain pointers and values: the image flags are bytes, whose stores may alias anything read
     // through s or a reference (see index_near_pairs).
     const Vec3* x = s.x_m.data();
@@ -524,7 +570,7 @@ void rebuild_neighbors(const Model& model, State& s) {
     thread_local std::vector<Partner> partners;
     for (std::size_t pi = part.p0; pi < part.p1; ++pi) {
       const Index i = Index(pi);
-      part.first[pi - part.p0] = std::int32_t(part.j.size());
+      part.first[pi - part.p0] = std::int32_t(part.j.size()), part.near_first[pi - part.p0] = std::int32_t(part.near.size());
       const Vec3 xi = x[i];
       const double ri = r[i];
       const int c[3] = {g.cell_of(xi, 0), g.cell_of(xi, 1), g.cell_of(xi, 2)};
@@ -570,13 +616,16 @@ void rebuild_neighbors(const Model& model, State& s) {
       part.j.resize(at + found), part.image.resize(at + found);
       for (std::size_t f = 0; f < found; ++f) {
         const auto [jj, image, dist2] = partners[f];
-        part.j[at + f] = jj, part.image[at + f] = image;
+        const std::int32_t a = std::int32_t(at + f);
+        part.j[a] = jj, part.image[a] = image;
         const double touch = ri + r[jj] + kTouchRoom_m;
-        if (dist2 >= touch * touch) continue;
-        Vec3 sh;
-        const GrainId a = s.id[i], b = s.id[jj];
-        if (pair_hist.find(std::min(a, b), std::max(a, b), sh))
-          part.springs.push_back({std::int32_t(at + f), i, a > b ? Vec3(-sh) : sh});
+        bool touching = false;
+        if (Vec3 sh; dist2 < touch * touch) {
+          const GrainId id_i = s.id[i], id_j = s.id[jj];
+          touching = pair_hist.find(std::min(id_i, id_j), std::max(id_i, id_j), sh);
+          if (touching) part.springs.push_back({a, i, id_i > id_j ? Vec3(-sh) : sh});
+        }
+        if (touching || within_gap(dist2, ri, r[jj], gap_m)) part.near.push_back(a);
       }
       for (std::size_t w = 0; w < wlo.size(); ++w) {
         if (!wall_active[w] || box_distance_squared(xi, wlo[w], whi[w]) >= (ri + skin_m) * (ri + skin_m)) continue;
@@ -585,14 +634,19 @@ void rebuild_neighbors(const Model& model, State& s) {
         part.wall_p.push_back(i), part.wall.push_back(std::int16_t(w)), part.wall_shear_m.push_back(sh);
       }
     }
-    part.first[part.p1 - part.p0] = std::int32_t(part.j.size());
+    part.first[part.p1 - part.p0] = std::int32_t(part.j.size()), part.near_first[part.p1 - part.p0] = std::int32_t(part.near.size());
+    if (with_velocities) part.velocities.take(s.v_half_m_s, part.p0, part.p1);
   });
   lay_out_lists(s, parts);
+  for (std::size_t k = 1; k < parts.size(); ++k) parts[0].velocities.take(parts[k].velocities);
+  s.frame_m_s = parts[0].velocities.frame_m_s();
+  s.contacts.near_gap_m = gap_m;
+  s.moved_since_near_m = 0;
+  ++s.contacts.choices;
 
   s.x_at_build_m = s.x_m;
   s.t_at_build_s = s.t_s;
   ++s.rebuilds;
-  update_near_pairs(model, s);
 }
 
 }  // namespace flume

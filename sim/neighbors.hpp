@@ -17,15 +17,16 @@ bool needs_rebuild(const Model& model, const State& state, const SinceBuild& sin
 // bounds it (step.cpp): this reads every grain's position twice.
 SinceBuild since_build(const State& state);
 
-// Wraps periodic positions, drops grains past the outlet, re-sorts and rebuilds both lists. The
-// grain pairs that touch where the grains are keep their springs, those apart lose them: a pass
-// at these positions (initialize and step make it next) would release them.
+// Wraps periodic positions, drops grains past the outlet, re-sorts and rebuilds both lists, and
+// chooses the near pairs as update_near_pairs would. The grain pairs that touch where the grains
+// are keep their springs, those apart lose them: a pass at these positions (initialize and step
+// make it next) would release them.
 void rebuild_neighbors(const Model& model, State& state);
 
 // Lays out the grain pairs for the pass (state.contacts, in pair order, each one near until
 // update_near_pairs chooses) and indexes the grain-wall pairs by grain, when a checkpoint restores
-// them (a rebuild lays out what its threads found the same way). A spring that is not zero marks a
-// touching contact, which is released when next found apart.
+// them (a rebuild lays out what its threads found the same way, with the near pairs they chose).
+// A spring that is not zero marks a touching contact, which is released when next found apart.
 void index_contact_lists(State& state, const PairRecords& pairs);
 
 // The near pairs: a second list within the listed pairs, of those whose gap was under near_gap_m
