@@ -30,6 +30,15 @@ struct VelocityBounds {
   }
 };
 
+// A choice of near pairs for the gap gap_m (ContactList::near_gap_m), among grains whose velocities
+// lie within v: the near pairs' frame is v's middle, and their grains have not moved since.
+void count_choice(State& s, double gap_m, const VelocityBounds& v) {
+  s.contacts.near_gap_m = gap_m;
+  s.frame_m_s = v.frame_m_s();
+  s.moved_since_near_m = 0;
+  ++s.contacts.choices;
+}
+
 // Whether a pair apart, dist2_m2 the square of its centres' distance, is near for the gap gap_m
 // (infinite: every pair).
 inline bool within_gap(double dist2_m2, double ri_m, double rj_m, double gap_m) {
@@ -265,7 +274,6 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
   const std::size_t n = s.size();
   const bool all = std::isinf(gap_m);
   const ImageShifts shifts(model);
-  C.near_gap_m = all ? std::numeric_limits<double>::infinity() : gap_m;
   Team& team = Team::current();
   const int threads = team.size();
   auto first_grain = [&](int thread) { return first_of_range(n, thread, threads); };
@@ -321,7 +329,6 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
     if (with_velocities) velocities[std::size_t(thread)].take(s.v_half_m_s, p0, p1);
   });
   for (int thread = 1; thread < threads; ++thread) velocities[0].take(velocities[std::size_t(thread)]);
-  s.frame_m_s = velocities[0].frame_m_s();
   for (int thread = 0; thread < threads; ++thread) before[thread + 1] += before[thread];
   // A list that outgrows its room gets an eighth more, not the twice as much that resize would give.
   const std::size_t count = std::size_t(before[threads]);
@@ -337,8 +344,7 @@ void index_near_pairs(const Model& model, State& s, double gap_m) {
     for (std::size_t p = first_grain(thread), p1 = first_grain(thread + 1); p < p1; ++p) near_first[p + 1] += offset;
     for (std::int32_t a = offset; a < offset + chosen; ++a) near_of[C.near[a].pair] = a;
   });
-  s.moved_since_near_m = 0;
-  ++C.choices;
+  count_choice(s, gap_m, velocities[0]);
 }
 
 // The near pairs' bound holds with room for rounding (positions are known to about 1e-15 m).
@@ -639,10 +645,7 @@ void rebuild_neighbors(const Model& model, State& s) {
   });
   lay_out_lists(s, parts);
   for (std::size_t k = 1; k < parts.size(); ++k) parts[0].velocities.take(parts[k].velocities);
-  s.frame_m_s = parts[0].velocities.frame_m_s();
-  s.contacts.near_gap_m = gap_m;
-  s.moved_since_near_m = 0;
-  ++s.contacts.choices;
+  count_choice(s, gap_m, parts[0].velocities);
 
   s.x_at_build_m = s.x_m;
   s.t_at_build_s = s.t_s;
