@@ -44,6 +44,25 @@ Impact run_impact(const Model& m, State& s, Index a, int b_or_wall, double v_in)
   return {v_out / v_in, touching_steps * m.dt_s};
 }
 
+// The law of the LIGGGHTS reference runs (tools/liggghts/README.md): 5 mm grains, rho 2650, kn 1e8
+// N/m, kt = 2/7 kn, gamma from the textbook e = 0.5 formula, dt 1e-7 s, no gravity; friction mu.
+Model liggghts_reference_model(double mu) {
+  const double r = 0.0025, kn = 1e8;
+  const double zeta = -std::log(0.5) / std::sqrt(std::numbers::pi * std::numbers::pi + std::log(0.5) * std::log(0.5));
+  ContactSpec c;
+  c.kn_n_per_m = kn;
+  c.kt_over_kn = 2.0 / 7.0;
+  c.damping = DampingMode::FixedGamma;
+  c.gamma_n_particle_per_s = 2 * zeta * std::sqrt(kn / (0.5 * sphere_mass(r)));
+  c.gamma_n_wall_per_s = 2 * zeta * std::sqrt(kn / sphere_mass(r));
+  c.friction_particle = c.friction_wall = mu;
+  Model m = bare_model(kn, 0.5, mu, r, r, 20);
+  m.grain_grain = make_law(c, false);
+  m.grain_wall = make_law(c, true);
+  m.dt_s = 1e-7;
+  return m;
+}
+
 }  // namespace
 
 TEST_CASE("grain-grain normal impact: restitution and contact duration", "[contact]") {
@@ -94,24 +113,12 @@ TEST_CASE("the analytic clamped law: restitution inverts, and damping shortens t
 
 TEST_CASE("single impacts match LIGGGHTS 3.8 with its own gamma and time step", "[contact][liggghts]") {
   // Reference values measured with LIGGGHTS 3.8.0 (Debian liggghts; hooke/stiffness, tangential
-  // history, limitForce on, tangential_damping off), head-on impacts of 5 mm grains, rho 2650,
-  // kn 1e8 N/m, gamma from the textbook e = 0.5 formula, dt 1e-7 s: see tools/liggghts/README.md.
+  // history, limitForce on, tangential_damping off), head-on impacts: see tools/liggghts/README.md.
   // The clamp and the finite step move e away from 0.5; the same law must land on the same values.
   // The dashpot sees half-step velocities, so at ~29 steps per contact e depends on the phase at
   // which the contact starts: the gaps below are LIGGGHTS' own initial ones.
-  const double r = 0.0025, kn = 1e8, dt = 1e-7;
-  const double zeta = -std::log(0.5) / std::sqrt(std::numbers::pi * std::numbers::pi + std::log(0.5) * std::log(0.5));
-  ContactSpec c;
-  c.kn_n_per_m = kn;
-  c.kt_over_kn = 2.0 / 7.0;
-  c.damping = DampingMode::FixedGamma;
-  c.gamma_n_particle_per_s = 2 * zeta * std::sqrt(kn / (0.5 * sphere_mass(r)));
-  c.gamma_n_wall_per_s = 2 * zeta * std::sqrt(kn / sphere_mass(r));
-  c.friction_particle = c.friction_wall = 0.7;
-  Model m = bare_model(kn, 0.5, 0.7, r, r, 20);
-  m.grain_grain = make_law(c, false);
-  m.grain_wall = make_law(c, true);
-  m.dt_s = dt;
+  const double r = 0.0025;
+  Model m = liggghts_reference_model(0.7);
   SECTION("grain-grain") {
     State s = state_of(m, {Vec3(0.0474, 0.1, 0.05), Vec3(0.0526, 0.1, 0.05)}, {r, r},
                        {Vec3(0.5, 0, 0), Vec3(-0.5, 0, 0)});
@@ -126,6 +133,46 @@ TEST_CASE("single impacts match LIGGGHTS 3.8 with its own gamma and time step", 
     INFO("flume-twin " << e << ", LIGGGHTS 0.539097");
     CHECK(e == Approx(0.539097).epsilon(1e-5));
   }
+}
+
+TEST_CASE("oblique impacts with spin match LIGGGHTS 3.8: the tangential spring, its projection and the Coulomb cap", "[contact][liggghts]") {
+  // The three grains of tools/liggghts/oblique_impacts.in: two that meet obliquely, spinning, and
+  // one that strikes the base obliquely, spinning. The contact normal turns while the spring is
+  // loaded, and with mu = 0.1 the spring slips at the Coulomb limit. The references are LIGGGHTS'
+  // velocities and angular velocities after 6,000 steps (both contacts over), printed to 17 digits.
+  struct Motion {
+    Vec3 v_m_s, w_rad_s;
+  };
+  const Motion liggghts[3] = {
+      {{-0.2438203414294742, -0.061802303338198236, -0.041068480268785075}, {7.2169338187562726, -37.400329907674823, 66.642022301644062}},
+      {{0.2438203414294742, 0.16180230333819823, 0.091068480268785085}, {17.216933818756271, -37.400329907674823, -3.3579776983559304}},
+      {{0.23002815620173239, 0.072011520519782102, 0.26954846923976772}, {-7.9864374941484453, 39.966738779969035, 5}}};
+  auto impacts = [](double mu) {
+    const double r = 0.0025;
+    Model m = liggghts_reference_model(mu);
+    m.walls.push_back(box_wall("base", WallRole::Base, Vec3(-1, -1, -1), Vec3(1, 1, 0)));
+    State s = state_of(m, {Vec3(0.0474, 0.1, 0.05), Vec3(0.0526, 0.1012, 0.0505), Vec3(0.15, 0.1, 0.0026)}, {r, r, r},
+                       {Vec3(0.5, 0.1, 0), Vec3(-0.5, 0, 0.05), Vec3(0.3, 0.1, -0.5)});
+    s.set_angular_velocity(0, Vec3(0, 0, 50)), s.set_angular_velocity(1, Vec3(10, 0, -20)), s.set_angular_velocity(2, Vec3(20, -30, 5));
+    initialize(m, s);
+    for (int k = 0; k < 6000; ++k) step(m, s);
+    std::vector<Motion> out;
+    for (GrainId id = 0; id < 3; ++id) out.push_back({s.velocity_m_s(find_grain(s, id)), s.angular_velocity_rad_s(find_grain(s, id))});
+    return out;
+  };
+  const std::vector<Motion> got = impacts(0.1);
+  for (GrainId id = 0; id < 3; ++id) {
+    const double dv = (got[id].v_m_s - liggghts[id].v_m_s).norm() / liggghts[id].v_m_s.norm();
+    const double dw = (got[id].w_rad_s - liggghts[id].w_rad_s).norm() / liggghts[id].w_rad_s.norm();
+    INFO("grain " << id << ": v " << got[id].v_m_s.transpose() << ", w " << got[id].w_rad_s.transpose()
+                  << "; off LIGGGHTS' by " << dv << " and " << dw << " (relative)");
+    // The same operations in another order differ in the last bits only (3e-16 when written).
+    CHECK(dv < 1e-12);
+    CHECK(dw < 1e-12);
+  }
+  // The cap matters here: with friction too high to slip, each grain leaves spinning otherwise.
+  const std::vector<Motion> sticking = impacts(100.0);
+  for (GrainId id = 0; id < 3; ++id) CHECK((sticking[id].w_rad_s - liggghts[id].w_rad_s).norm() > 0.01 * liggghts[id].w_rad_s.norm());
 }
 
 // A pair is kept under its i, and found by its j's thread in the near pairs of earlier grains.
