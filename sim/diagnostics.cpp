@@ -40,6 +40,27 @@ Energy energy(const Model& model, const State& s) {
   return e;
 }
 
+namespace {
+
+// Whether a grain centred at x (radius r) has gone into or through wall w, whose box is [lo, hi]
+// now: a centre deeper than its radius inside the box, or past the base's top face, or past a side
+// wall's face towards the channel (y = width / 2 lies between the side walls), by as much while
+// within the wall's length. The walls are thick, but a grain that sinks through a soft contact
+// comes out on the far side, where the box alone no longer holds it.
+bool went_through(const Wall& w, const Vec3& lo, const Vec3& hi, double width_m, const Vec3& x, double r) {
+  const Vec3 inner_lo = lo.array() + r, inner_hi = hi.array() - r;
+  if ((inner_lo.array() < inner_hi.array()).all() && (x.array() > inner_lo.array()).all() && (x.array() < inner_hi.array()).all())
+    return true;
+  const bool along = x.x() >= lo.x() && x.x() <= hi.x();
+  switch (w.role) {
+    case WallRole::Base: return along && x.y() >= lo.y() && x.y() <= hi.y() && x.z() < hi.z() - r;
+    case WallRole::SideWall: return along && (0.5 * (lo.y() + hi.y()) < 0.5 * width_m ? x.y() < hi.y() - r : x.y() > lo.y() + r);
+    default: return false;
+  }
+}
+
+}  // namespace
+
 std::string divergence(const Model& model, const State& s) {
   // No granular flow in a lab flume comes near 100 m/s; a grain this fast is a blown-up step.
   constexpr double runaway_speed_m_s = 100.0;
@@ -57,18 +78,15 @@ std::string divergence(const Model& model, const State& s) {
     const double speed = v.norm();
     if (speed > runaway_speed_m_s) {
       std::ostringstream os;
-      os << grain(p) << "runaway speed " << speed << " m/s (energy is growing; is the time step too large?)";
+      os << grain(p) << "runaway speed " << speed << " m/s, above the " << runaway_speed_m_s
+         << " m/s no flume flow reaches (a blown-up step, or grains released that fast)";
       return os.str();
     }
-    // A centre that lies deeper than its radius inside a solid wall has gone through it.
     for (const Wall& w : model.walls) {
       if (!w.active(s.t_s) || w.role == WallRole::Gate) continue;
       Vec3 lo, hi;
       wall_box_at(w, s.t_s, lo, hi);
-      const Vec3 inner_lo = lo.array() + s.r_m[p], inner_hi = hi.array() - s.r_m[p];
-      if ((inner_lo.array() < inner_hi.array()).all() && (s.x_m[p].array() > inner_lo.array()).all() &&
-          (s.x_m[p].array() < inner_hi.array()).all())
-        return grain(p) + "went through the wall '" + w.name + "'";
+      if (went_through(w, lo, hi, model.width_m, s.x_m[p], s.r_m[p])) return grain(p) + "went through the wall '" + w.name + "'";
     }
   }
   return "";

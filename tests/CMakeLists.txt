@@ -19,6 +19,7 @@ flume_test(test_team test_team.cpp)
 add_test(NAME test_team_bound COMMAND test_team "each worker runs where OpenMP puts the thread of its number")
 set_tests_properties(test_team_bound PROPERTIES ENVIRONMENT "OMP_PROC_BIND=true;OMP_PLACES=threads")
 include(scene_tests.cmake)
+include(cli_tests.cmake)
 # The heap's bits on 1, 2 and 3 threads, split evenly or at odd grains, streamed or not, must be
 # one; and the same for x86-64-v2 where the build targets v3 (heap_bits.cpp).
 add_executable(heap_bits heap_bits.cpp)

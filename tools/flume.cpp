@@ -3,6 +3,9 @@
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
+#include <charconv>
+#include <optional>
+#include <sstream>
 #include <cstdio>
 #include <iostream>
 #include <stdexcept>
@@ -32,6 +35,9 @@ Scene scene_from(const std::string& path) {
 int check(const std::string& path) {
   const Scene scene = scene_from(path);
   const Model m = compile_model(scene);
+  const InstrumentSet inst = parse_instruments(scene.text, scene.source, true);
+  const InstrumentSampler sampler(inst, m);  // checks that they fit the flume
+  // Only now, with the instruments checked too: a scene that fails prints no "valid" first.
   std::printf("%s: valid\n", scene.source.c_str());
   std::printf("  grains            %zu (diameters %.4g..%.4g m)\n", m.grain_count(), 2 * m.r_min_m, 2 * m.r_max_m);
   std::printf("  time step         %.4g s (%.1f steps per shortest contact of %.4g s; stability limit %.4g s)\n",
@@ -43,11 +49,61 @@ int check(const std::string& path) {
   std::printf("  walls            ");
   for (const auto& w : m.walls) std::printf(" %s", w.name.c_str());
   std::printf("\n");
-  const InstrumentSet inst = parse_instruments(scene.text, scene.source, true);
-  const InstrumentSampler sampler(inst, m);  // checks that they fit the flume
   std::printf("  instruments       %zu photo cells, %zu lasers, %zu load cells, %zu cameras\n", inst.photo.size(),
               inst.lasers.size(), inst.loads.size(), inst.cameras.size());
   return kOk;
+}
+
+// A packing seed from the command line: a whole number in [0, 2^64), all of it read (a negative
+// or overlong seed must not be taken modulo, clamped, or dropped for the scene's own); nothing
+// when the text is not one.
+std::optional<std::uint64_t> seed_from(const std::string& text) {
+  std::uint64_t seed = 0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), seed);
+  if (text.empty() || ec != std::errc() || end != text.data() + text.size()) return std::nullopt;
+  return seed;
+}
+
+// The word where a subcommand was due that names none (CLI11 says only "A subcommand is
+// required"), or "" when there is none.
+std::string unknown_subcommand(const CLI::App& app, int argc, char** argv) {
+  const CLI::App* at = &app;
+  for (int k = 1; k < argc && at->get_require_subcommand_min() > 0; ++k) {
+    const std::string word = argv[k];
+    if (word.empty() || word[0] == '-') return "";  // an option: CLI11 reports its own mistakes
+    const std::vector<const CLI::App*> named =
+        at->get_subcommands([&word](const CLI::App* sub) { return sub->check_name(word); });
+    if (named.empty()) return word;
+    at = named.front();
+  }
+  return "";
+}
+
+// Thread counts: at least one, and no more than a machine could run (libgomp fails far beyond).
+const CLI::Range kThreadRange(1, 1024);
+
+// A finite number in [lo, hi]: CLI::Range lets NaN through (every comparison with it is false).
+CLI::Validator finite_in(double lo, double hi) {
+  auto number = [](double v) {
+    std::ostringstream os;
+    os << v;
+    return os.str();
+  };
+  const std::string range = "[" + number(lo) + ", " + number(hi) + "]";
+  return CLI::Validator(
+      [lo, hi, range](std::string& text) -> std::string {
+        double v = 0;
+        try {
+          std::size_t used = 0;
+          v = std::stod(text, &used);
+          if (used != text.size()) return "'" + text + "' is not a number";
+        } catch (const std::exception&) {
+          return "'" + text + "' is not a number";
+        }
+        if (!(v >= lo && v <= hi)) return "'" + text + "' is outside " + range;
+        return "";
+      },
+      "FLOAT in " + range);
 }
 
 const char* const kImportHelp = R"(Every problem is reported with the file, the line and the column.
@@ -88,12 +144,15 @@ int main(int argc, char** argv) {
                                             "Without SCENE it runs the embedded demo scene (data/scenes/demo.toml).");
   run->add_option("scene", scene_path, "scene file (TOML); see data/scenes/ and data/SCENE.md");
   run->add_option("-o,--output", out_path, "run file to write (HDF5)")->capture_default_str();
-  run->add_option("-t,--threads", ropt.threads, "OpenMP threads (default: all cores)");
+  run->add_option("-t,--threads", ropt.threads, "OpenMP threads (default: all cores)")->check(kThreadRange);
   run->add_flag("--resume", ropt.resume, "continue an interrupted run from RUN.h5.ckpt, bit for bit");
   bool quiet = false;
   run->add_flag("-q,--quiet", quiet, "no progress lines");
-  std::int64_t seed = -1;
-  run->add_option("--seed", seed, "override the scene's packing seed (for ensembles)");
+  std::string seed;
+  run->add_option("--seed", seed, "override the scene's packing seed (for ensembles)")
+      ->check(CLI::Validator(
+          [](std::string& text) { return seed_from(text) ? std::string() : "'" + text + "' is not a whole number in [0, 2^64)"; },
+          "UINT64"));
   std::string instruments_from;
   run->add_option("--instruments", instruments_from,
                   "emulate a lab test's instruments (its test.toml: logger, photo cells, lasers, load\n"
@@ -152,7 +211,7 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   rep->add_option("--seeds", rpopt.seeds, "packings in the ensemble")->capture_default_str()->check(CLI::Range(1, 1000));
   rep->add_option("--first-seed", rpopt.first_seed, "seed of the first packing")->capture_default_str();
-  rep->add_option("--threads", rpopt.threads, "OpenMP threads per run (default: all cores)");
+  rep->add_option("--threads", rpopt.threads, "OpenMP threads per run (default: all cores)")->check(kThreadRange);
   bool replay_quiet = false;
   rep->add_flag("-q,--quiet", replay_quiet, "no progress lines");
 
@@ -161,10 +220,13 @@ int main(int argc, char** argv) {
   BenchDemOptions bopt;
   CLI::App* bdem = bench->add_subcommand("dem", "Step a settled bed (5 mm grains, kn 1e8, e 0.5, mu 0.7, 26 deg,\n"
                                                 "periodic in x and y) in this engine and in LIGGGHTS, side by side.");
-  bdem->add_option("-n,--particles", bopt.particles, "grains in the bed")->capture_default_str();
-  bdem->add_option("-s,--steps", bopt.steps, "timed steps per run")->capture_default_str();
-  bdem->add_option("-t,--threads", bopt.threads, "engine threads = LIGGGHTS MPI ranks (default: all cores; 1: both on the same processor)");
-  bdem->add_option("-r,--repeats", bopt.repeats, "alternating runs of each code (medians reported)")->capture_default_str();
+  bdem->add_option("-n,--particles", bopt.particles, "grains in the bed")->capture_default_str()->check(CLI::Range(1, 10000000));
+  bdem->add_option("-s,--steps", bopt.steps, "timed steps per run")->capture_default_str()->check(CLI::Range(1, 100000000));
+  bdem->add_option("-t,--threads", bopt.threads, "engine threads = LIGGGHTS MPI ranks (default: all cores; 1: both on the same processor)")
+      ->check(kThreadRange);
+  bdem->add_option("-r,--repeats", bopt.repeats, "alternating runs of each code (medians reported)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000));
   bool no_lig = false;
   bdem->add_flag("--no-liggghts", no_lig, "time this engine only");
   bdem->add_flag("--json", bopt.json, "print one JSON object");
@@ -197,10 +259,14 @@ int main(int argc, char** argv) {
   BenchImportOptions biopt;
   CLI::App* bimp = bench->add_subcommand("import", "Import a synthesised lab export (EX's test.toml plus four photo cells,\n"
                                                    "16 channels at 10 kHz) and write its test file.");
-  bimp->add_option("-m,--minutes", biopt.minutes, "minutes of log")->capture_default_str();
-  bimp->add_option("-r,--repeats", biopt.repeats, "timed imports (median reported)")->capture_default_str();
+  bimp->add_option("-m,--minutes", biopt.minutes, "minutes of log (up to a day)")->capture_default_str()->check(finite_in(1e-4, 1440));
+  bimp->add_option("-r,--repeats", biopt.repeats, "timed imports (median reported)")->capture_default_str()->check(CLI::Range(1, 1000));
   bimp->add_flag("--json", biopt.json, "print one JSON object");
 
+  if (const std::string word = unknown_subcommand(app, argc, argv); !word.empty()) {
+    std::cerr << "flume: '" << word << "' is not a subcommand; `flume --help` lists them\n";
+    return kUsage;
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -213,11 +279,12 @@ int main(int argc, char** argv) {
       ropt.progress = !quiet;
       ropt.frames = parse_frame_format(run_frames, "--frames");
       Scene scene = scene_from(scene_path);
-      if (seed >= 0) scene.run.seed = std::uint64_t(seed);
+      if (!seed.empty()) scene.run.seed = *seed_from(seed);
       if (!instruments_from.empty()) ropt.instruments = load_lab_test(instruments_from).instruments;
       return run_scene(scene, ropt);
     }
     if (*imp) {
+      require_file_target(import_out);
       const TestFile t = import_lab_export(import_dir);
       write_test_file(import_out, t);
       std::size_t samples = t.instruments.empty() ? 0 : t.instruments.front().time_s.size();

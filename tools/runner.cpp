@@ -52,7 +52,18 @@ std::string hms(double s) {
 
 std::string checkpoint_path(const std::string& output) { return output + ".ckpt"; }
 
+void require_file_target(const std::string& path) {
+  if (path.empty()) throw h5::H5Error("the output file's name is empty");
+  std::error_code ec;
+  const auto status = std::filesystem::status(path, ec);  // through a link, to what it names
+  // The finished file is renamed over the target: that would replace a device (/dev/null) or fail
+  // only after the whole run (a folder).
+  if (!ec && std::filesystem::exists(status) && !std::filesystem::is_regular_file(status))
+    throw h5::H5Error(path + ": exists and is not a regular file (a folder or a device); name a file to write");
+}
+
 int run_scene(const Scene& scene, const RunOptions& opt) {
+  require_file_target(opt.output);
   if (opt.threads > 0) omp_set_num_threads(opt.threads);
   const Model model = compile_model(scene);
   auto L = log();
@@ -145,7 +156,7 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
       series.grains.push_back(double(state.size()));
     }
     if ((snap_every && state.step % snap_every == 0) || state.step == total) writer.snapshot(state);
-    if (state.step % health_every == 0) {
+    if (state.step % health_every == 0 || state.step == total) {  // the last step too: a short run has no other
       const std::string why = divergence(model, state);
       if (!why.empty()) {
         L->error("the run diverged: {}", why);

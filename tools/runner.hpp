@@ -40,6 +40,10 @@ int run_scene(const Scene& scene, const RunOptions& options);
 
 std::string checkpoint_path(const std::string& output);
 
+// Refuses (h5::H5Error) an output path that is empty or names something other than a regular file,
+// before any work is done: outputs are written beside it and renamed over it when finished.
+void require_file_target(const std::string& path);
+
 // A duration as h:mm:ss, for progress lines; "?" when it is not known.
 std::string hms(double seconds);
 
