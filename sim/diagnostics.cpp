@@ -1,10 +1,14 @@
 #include "sim/diagnostics.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
+#include <numbers>
 #include <sstream>
 
 #include "sim/neighbors.hpp"
+#include "sim/step.hpp"
 #include "sim/walls.hpp"
 
 namespace flume {
@@ -90,6 +94,72 @@ std::string divergence(const Model& model, const State& s) {
     }
   }
   return "";
+}
+
+namespace {
+
+// The impact of restitution_at_step: the model's laws, step and smallest grain, nothing else.
+Model impact_model(const Model& model, bool wall) {
+  Model m = model;
+  m.walls.clear();
+  m.periodic = Periodicity{};
+  m.gravity_m_s2 = Vec3::Zero();
+  m.release_velocity_m_s = 0;
+  m.r_max_m = m.r_min_m;
+  m.outlet_x_m = std::numeric_limits<double>::infinity();
+  if (wall) {
+    Wall base;
+    base.name = "wall";
+    base.role = WallRole::Base;
+    base.lo = Vec3(-1, -1, -1);
+    base.hi = Vec3(1, 1, 0);
+    m.walls.push_back(base);
+  }
+  return m;
+}
+
+}  // namespace
+
+double restitution_at_step(const Model& model, bool wall) {
+  const Model m = impact_model(model, wall);
+  const double r = m.r_min_m, v_in = 0.1;  // slow: the overlap stays a small part of the grain
+  constexpr int kPhases = 8;                 // where in a step the contact begins
+  double sum = 0;
+  for (int k = 0; k < kPhases; ++k) {
+    const double gap = (k + 0.5) / kPhases * v_in * m.dt_s;  // closed within the first step
+    std::vector<Vec3> x, v;
+    if (wall) {
+      x = {Vec3(0, 0, r + gap)}, v = {Vec3(0, 0, -v_in)};
+    } else {
+      x = {Vec3(0, 0, 0), Vec3(2 * r + gap, 0, 0)}, v = {Vec3(0.5 * v_in, 0, 0), Vec3(-0.5 * v_in, 0, 0)};
+    }
+    State s = make_state(m, x, std::vector<double>(x.size(), r));
+    for (std::size_t p = 0; p < v.size(); ++p) s.set_velocity(Index(p), v[p]);
+    initialize(m, s);
+    auto place_of = [&s](GrainId id) {  // a rebuild may re-sort the grains
+      return Index(std::find(s.id.begin(), s.id.end(), id) - s.id.begin());
+    };
+    // In contact while a force acts (there is no gravity): the half-step velocities differ.
+    bool touched = false;
+    for (int step_k = 0; step_k < 1000000; ++step_k) {
+      step(m, s);
+      const Index g = place_of(0);
+      const bool touching = s.v_half_m_s[g] != s.v_half_prev_m_s[g];
+      if (touched && !touching) break;
+      touched = touched || touching;
+    }
+    Vec3 v_out = s.velocity_m_s(place_of(0));
+    if (!wall) v_out -= s.velocity_m_s(place_of(1));
+    sum += wall ? v_out.z() / v_in : -v_out.x() / v_in;
+  }
+  return sum / kPhases;
+}
+
+double restitution_as_dt_to_zero(const Model& model, bool wall) {
+  const double r = model.r_min_m, mass = model.density_kg_m3 * 4.0 / 3.0 * std::numbers::pi * r * r * r;
+  const double m_eff = wall ? mass : 0.5 * mass;
+  const ContactLaw& law = wall ? model.grain_wall : model.grain_grain;
+  return clamped_restitution(law.gamma_per_s(m_eff) / (2 * std::sqrt(law.kn_n_per_m / m_eff)));
 }
 
 std::uint64_t state_hash(const State& s) {

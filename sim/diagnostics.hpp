@@ -19,6 +19,15 @@ Energy energy(const Model& model, const State& state);
 // grain that went through a solid wall.
 std::string divergence(const Model& model, const State& state);
 
+// The restitution of a head-on impact at the model's own time step, of two of its smallest grains
+// (wall: one of them against a flat wall), averaged over where in a step the contact begins. The
+// dashpot sees half-step velocities (as in LIGGGHTS), so at few steps per contact e falls short
+// of the law's own, clamped_restitution(zeta): by some 8 % at e = 0.3 and 3 % at e = 0.5 with 20
+// steps per contact, under 1 % from about 200. `flume check` and the run's log report it.
+double restitution_at_step(const Model& model, bool wall);
+// The law's restitution as the step goes to zero, for the same impact.
+double restitution_as_dt_to_zero(const Model& model, bool wall);
+
 // Small deterministic hash of the grain state (positions, velocities, spins, ids), for
 // determinism checks.
 std::uint64_t state_hash(const State& state);

@@ -6,6 +6,7 @@
 
 #include <limits>
 
+#include "sim/diagnostics.hpp"
 #include "sim/fill.hpp"
 #include "sim/neighbors.hpp"
 #include "sim/team.hpp"
@@ -100,6 +101,24 @@ TEST_CASE("restitution holds for unequal grains when damping follows from e", "[
   State s = state_of(m, {Vec3(0, 0, 0), Vec3(0.0101, 0, 0)}, {0.0045, 0.0055}, {Vec3(v0, 0, 0), Vec3(0, 0, 0)});
   Impact got = run_impact(m, s, 0, 1, v0);
   CHECK(std::abs(got.restitution - e) / e < 0.01);
+}
+
+TEST_CASE("the restitution at the model's step converges to the law's, to first order in the step", "[contact]") {
+  // restitution_at_step (sim/diagnostics.hpp), which `flume check` reports: the dashpot sees
+  // half-step velocities, so the error shrinks as the step does, tenfold for a tenfold step.
+  const double e = GENERATE(0.3, 0.5);
+  const bool wall = GENERATE(false, true);
+  auto error_at = [&](double steps_per_contact) {
+    const Model m = bare_model(1e5, e, 0.5, 0.005, 0.005, steps_per_contact);
+    CHECK(restitution_as_dt_to_zero(m, wall) == Approx(e).epsilon(1e-9));
+    return restitution_at_step(m, wall) - e;
+  };
+  const double coarse = error_at(20), fine = error_at(200);
+  INFO("e = " << e << (wall ? ", grain-wall" : ", grain-grain") << ": off by " << coarse << " at 20 steps per contact, "
+              << fine << " at 200");
+  CHECK(std::abs(fine) / e < 0.01);
+  CHECK(coarse / fine > 5);  // first order: 10; the same sign
+  CHECK(coarse / fine < 20);
 }
 
 TEST_CASE("the analytic clamped law: restitution inverts, and damping shortens the contact", "[contact]") {

@@ -15,6 +15,7 @@
 #include "data/lab_test.hpp"
 #include "sensors/declarations.hpp"
 #include "sensors/recorder.hpp"
+#include "sim/diagnostics.hpp"
 #include "sim/model.hpp"
 #include "tools/bench_dem.hpp"
 #include "tools/bench_render.hpp"
@@ -46,6 +47,10 @@ int check(const std::string& path) {
               (long long)m.run_steps);
   for (std::size_t r = 0; r < m.transverse_blockage.size(); ++r)
     std::printf("  baffle row %zu      Tb = %.1f %%\n", r, 100 * m.transverse_blockage[r]);
+  std::printf("  restitution       grain-grain %.4f, grain-wall %.4f at this step (%.4f and %.4f as dt -> 0;\n"
+              "                    the smallest grains, head-on)\n",
+              restitution_at_step(m, false), restitution_at_step(m, true), restitution_as_dt_to_zero(m, false),
+              restitution_as_dt_to_zero(m, true));
   std::printf("  walls            ");
   for (const auto& w : m.walls) std::printf(" %s", w.name.c_str());
   std::printf("\n");

@@ -72,6 +72,9 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
           model.dt_stability_limit_s, model.total_steps());
   for (std::size_t r = 0; r < model.transverse_blockage.size(); ++r)
     L->info("baffle row {}: transverse blockage Tb = {:.1f} %", r, 100.0 * model.transverse_blockage[r]);
+  L->info("restitution at this step: grain-grain {:.4f}, grain-wall {:.4f} ({:.4f} and {:.4f} as dt -> 0)",
+          restitution_at_step(model, false), restitution_at_step(model, true), restitution_as_dt_to_zero(model, false),
+          restitution_as_dt_to_zero(model, true));
 
   const InstrumentSet instruments =
       opt.instruments ? *opt.instruments : parse_instruments(scene.text, scene.source, true);
