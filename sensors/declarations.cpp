@@ -14,8 +14,12 @@ struct Finisher {
   std::vector<std::string>* warnings;
   void operator()(const Reader& r) const {
     if (strict) return r.finish();
-    for (const std::string& k : r.unread())
-      if (warnings) warnings->push_back("'" + r.full(k) + "': unknown key, ignored");
+    for (const std::string& k : r.unread()) {
+      if (!warnings) continue;
+      std::string w = "'";  // (not "'" + ...: GCC 12 warns falsely of an overlapping memcpy)
+      w += r.full(k) + "': unknown key, ignored";
+      warnings->push_back(w);
+    }
   }
 };
 
@@ -41,10 +45,60 @@ std::string text_or(Reader& r, const std::string& key, const std::string& fallba
   return r.opt_string(key).value_or(fallback);
 }
 
+// An instrument's id names its HDF5 group (/instruments/<id>) and a camera's frames folder
+// (<run>.frames/<id>/), so it must be one plain path component: refused here, before the run,
+// rather than escaping the folder ("../x") or failing at the end when the group is written ("P/1").
+// ASCII by hand, not std::isalnum, so that the rule does not depend on the locale.
+constexpr std::size_t kIdMaxChars = 64;
+std::string read_id(Reader& r) {
+  const std::string id = text_or(r, "id", "");
+  if (id.empty()) r.fail("id", "is required (a non-empty string)");
+  auto alnum = [](char ch) { return (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9'); };
+  bool plain = alnum(id[0]) && id.size() <= kIdMaxChars;
+  for (char ch : id) plain = plain && (alnum(ch) || ch == '_' || ch == '-' || ch == '.');
+  if (!plain)
+    r.fail("id", "\"" + id + "\" is not a valid id: it must start with a letter or digit and hold only letters, digits, " +
+                     "'_', '-' and '.' (at most " + std::to_string(kIdMaxChars) + " characters)");
+  return id;
+}
+
+// Where a sensor may stand, when the file declaring it also declares the flume (a scene, or a
+// lab test's test.toml: both use [flume] and [barrier]); a declaration read on its own (a run
+// file's copy) has no flume to check against. Photo cells and lasers stand in the channel, from
+// the gate to the end of the base and between the side walls; a load cell measures the barrier
+// (sensors/recorder.cpp reads the barrier's load wherever it is declared), so it stands on it:
+// from its upstream face to its back, 0.1 m downstream (the barrier's box, data/SCENE.md).
+constexpr double kBarrierThickness_m = 0.1;
+void require_within(const Reader& r, const char* key, double v, double lo_m, double hi_m, const std::string& where) {
+  if (!(v >= lo_m && v <= hi_m))
+    r.fail(key, "lies outside " + where + ", " + std::to_string(lo_m) + " .. " + std::to_string(hi_m) + " m (got " +
+                    std::to_string(v) + ")");
+}
+void check_position(const Reader& r, const toml::table& root, const std::string& kind, double x_m, double y_m) {
+  const std::optional<double> length_m = root["flume"]["length_m"].value<double>();
+  const std::optional<double> width_m = root["flume"]["width_m"].value<double>();
+  if (!length_m || !width_m) return;
+  if (kind == "load") {
+    // Without a barrier the sampler refuses the load cell itself (InstrumentSampler).
+    if (const std::optional<double> bx_m = root["barrier"]["x_m"].value<double>())
+      require_within(r, "x_m", x_m, *bx_m, *bx_m + kBarrierThickness_m, "the barrier it measures (barrier.x_m to its back)");
+  } else {
+    require_within(r, "x_m", x_m, 0.0, *length_m, "the channel (the gate to flume.length_m)");
+  }
+  require_within(r, "y_m", y_m, 0.0, *width_m, "the channel (the left wall to flume.width_m)");
+}
+
+constexpr double kMaxLoggerRate_hz = 1e6;
+
 void read_logger(Reader r, LoggerDecl& l, const Finisher& finish) {
   r.accept("file");  // the log's file name: the importer's business
   l.rate_hz = r.number_or("rate_hz", l.rate_hz);
   require_positive(r, "rate_hz", l.rate_hz);
+  // The record holds rate_hz x duration samples per channel, however long the DEM step (each tick
+  // takes the state of the step nearest it, sensors/recorder.cpp): a rate beyond any lab logger's
+  // would exhaust memory instead of logging.
+  if (l.rate_hz > kMaxLoggerRate_hz)
+    r.fail("rate_hz", "must be at most 1e6 Hz (1 MHz) (got " + std::to_string(l.rate_hz) + ")");
   l.release_time_s = r.number_or("release_time_s", l.release_time_s);
   if (l.release_time_s < 0) r.fail("release_time_s", "must not be negative");
   const double bits = r.number_or("adc_bits", l.adc_bits);
@@ -117,8 +171,7 @@ void fixed_array(Reader& r, const std::string& key, std::array<double, N>& out, 
 
 CameraDecl read_camera(Reader r, const Finisher& finish) {
   CameraDecl c;
-  c.id = r.opt_string("id").value_or("");
-  if (c.id.empty()) r.fail("id", "is required (a non-empty string)");
+  c.id = read_id(r);
   c.fps = r.number("fps");
   require_positive(r, "fps", c.fps);
   auto pixels = [&](const char* key) {
@@ -168,13 +221,15 @@ InstrumentSet read_instruments(const toml::table& root, const std::string& sourc
     for (std::size_t i = 0; i < sensors->size(); ++i) {
       const toml::table& own = *sensors->get(i)->as_table();
       Reader r(own, "sensor[" + std::to_string(i) + "]", source);
-      const std::string id = text_or(r, "id", "");
-      if (id.empty()) r.fail("id", "is required (a non-empty string)");
+      const std::string id = read_id(r);
       if (!ids.insert(id).second) r.fail("id", "\"" + id + "\" is declared twice");
       const std::string kind = text_or(r, "kind", "");
+      if (kind != "photo" && kind != "laser" && kind != "load")
+        r.fail("kind", "unknown sensor kind \"" + kind + "\" (photo, laser or load)");
       const std::string column = text_or(r, "column", id);
       if (!columns.insert(column).second) r.fail("column", "\"" + column + "\" is used by two sensors");
       const double x = r.number("x_m"), y = r.number("y_m");
+      check_position(r, root, kind, x, y);
       if (kind == "photo") {
         PhotoDecl d = photo;
         d.id = id, d.column = column, d.x_m = x, d.y_m = y;
@@ -185,13 +240,11 @@ InstrumentSet read_instruments(const toml::table& root, const std::string& sourc
         d.id = id, d.column = column, d.x_m = x, d.y_m = y;
         d.declaration = declaration(root, {"logger", "laser"}, own, "sensor");
         set.lasers.push_back(d);
-      } else if (kind == "load") {
+      } else {
         LoadDecl d = load;
         d.id = id, d.column = column, d.x_m = x, d.y_m = y;
         d.declaration = declaration(root, {"logger", "load"}, own, "sensor");
         set.loads.push_back(d);
-      } else {
-        r.fail("kind", "unknown sensor kind \"" + kind + "\" (photo, laser or load)");
       }
       finish(r);
     }

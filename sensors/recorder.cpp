@@ -173,13 +173,23 @@ std::vector<double> InstrumentSampler::sample(const State& s) const {
   return out;
 }
 
+// Every logger tick within half a step of this step takes its state: the step nearest the tick.
+// A step longer than the logger interval (rate_hz above 1/dt) thus serves several ticks. That
+// happens in real use: a replay's parameters (a soft kn, an explicit dt_s, data/replay_scene.cpp)
+// can make the steps slower than a lab test's 10 kHz logger, so such a rate cannot be refused.
+// The clock stays the logger's, k / rate_hz, which emulate() and the comparison with the lab's
+// log need, and each stamp is within dt/2 of when its state was taken, as at any rate. The state
+// is held, not interpolated between steps: counts and the lab's dark-or-lit shade are whole
+// values, and a tick needs no state but the current one (which keeps resuming exact).
 void InstrumentSampler::observe(const State& s, double dt_s, SampledChannels& truth) const {
   if (truth.names.empty() || s.t_s < 0) return;
-  const double tick_s = double(truth.t_s.size()) / truth.rate_hz;
-  if (s.t_s < tick_s - 0.5 * dt_s) return;
+  auto tick_s = [&] { return double(truth.t_s.size()) / truth.rate_hz; };
+  if (s.t_s < tick_s() - 0.5 * dt_s) return;
   const std::vector<double> v = sample(s);
-  truth.t_s.push_back(tick_s);
-  for (std::size_t k = 0; k < v.size(); ++k) truth.values[k].push_back(v[k]);
+  do {
+    truth.t_s.push_back(tick_s());
+    for (std::size_t k = 0; k < v.size(); ++k) truth.values[k].push_back(v[k]);
+  } while (s.t_s >= tick_s() - 0.5 * dt_s);
 }
 
 double window_shade(const PhotoDecl& cell, const State& s) {

@@ -1,9 +1,10 @@
 #pragma once
 // The instruments in a run. During the run, InstrumentSampler reads the State on the logger
 // clock (k / rate_hz from the release, at the step nearest each tick; not interpolated from
-// snapshots) and records what each instrument sees: the ground truth. After the run, emulate()
-// passes that truth through each instrument's model (the photo cell's lags and ADC, the laser's
-// update, resolution and noise, the load cell's noise) into the signals a logger would record.
+// snapshots nor between steps) and records what each instrument sees: the ground truth. After
+// the run, emulate() passes that truth through each instrument's model (the photo cell's lags
+// and ADC, the laser's update, resolution and noise, the load cell's noise) into the signals a
+// logger would record.
 // Keeping the recorded truth as the only in-run state makes resuming exact: the truth is
 // checkpointed, and the instrument models are causal and use counter-based noise.
 #include <cstdint>
@@ -33,7 +34,8 @@ class InstrumentSampler {
   // <id>/surface_m (the highest surface it sees; 0 = bare base) and <id>/top_centre_m (NaN: none);
   // per load cell <id>/force_normal_n and <id>/force_dynamic_n.
   SampledChannels make_channels() const;
-  // Samples every channel if the next logger tick falls within this step (state.t_s >= tick - dt/2).
+  // Samples every channel for each logger tick nearest this step (tick <= state.t_s + dt/2): none,
+  // one, or several when a step is longer than the logger interval.
   void observe(const State& state, double dt_s, SampledChannels& truth) const;
 
  private:

@@ -126,6 +126,74 @@ TEST_CASE("bad instrument declarations are refused with the key named", "[sensor
   CHECK_THAT(warnings[0], Contains("'load.noise'"));
 }
 
+TEST_CASE("a sensor stands in the channel, a load cell on the barrier", "[sensors][declarations][strict]") {
+  // Checked against the declaring file's own flume: a scene's, or a lab test's test.toml's.
+  const std::string flume = "[flume]\nlength_m = 1.0\nwidth_m = 0.2\n[barrier]\nx_m = 0.9\nheight_m = 0.2\n";
+  auto sensor = [](const std::string& kind, const std::string& x, const std::string& y) {
+    return "[[sensor]]\nid = \"S\"\nkind = \"" + kind + "\"\nx_m = " + x + "\ny_m = " + y + "\n";
+  };
+  CHECK(error_of(kDecl + flume + sensor("photo", "1.0", "0.2")).empty());  // the edges are in
+  CHECK(error_of(kDecl + flume + sensor("load", "0.9", "0.1")).empty());   // the barrier's face
+  CHECK_THAT(error_of(kDecl + flume + sensor("photo", "5.0", "0.1")),
+             Contains("scene.toml: 'sensor[2].x_m': lies outside the channel") && Contains("(got 5.000000)"));
+  CHECK_THAT(error_of(kDecl + flume + sensor("photo", "0.5", "-0.1")),
+             Contains("scene.toml: 'sensor[2].y_m': lies outside the channel"));
+  CHECK_THAT(error_of(kDecl + flume + sensor("laser", "-0.05", "0.1")), Contains("'sensor[2].x_m': lies outside the channel"));
+  CHECK_THAT(error_of(kDecl + flume + sensor("load", "0.3", "0.1")),
+             Contains("'sensor[2].x_m': lies outside the barrier") && Contains("0.900000 .. 1.000000 m"));
+  CHECK_THAT(error_of(kDecl + flume + sensor("photo", "5.0", "0.1"), false), Contains("'sensor[2].x_m'"));  // a lab export
+  // A declaration read on its own (a run file's copy of it) has no flume to be checked against.
+  CHECK(error_of(kDecl + sensor("photo", "5.0", "0.1")).empty());
+}
+
+TEST_CASE("an instrument's id is one plain name: it names an HDF5 group and a frames folder", "[sensors][declarations][strict]") {
+  auto with_id = [](const std::string& old_id, const std::string& id) {
+    std::string text = kDecl;
+    const std::string from = "id = \"" + old_id + "\"";
+    return text.replace(text.find(from), from.size(), "id = \"" + id + "\"");
+  };
+  for (const std::string& bad :
+       std::vector<std::string>{"../../evil", "P/1", ".", "..", ".hidden", "-P1", "P 1", "\xc3\xa9", std::string(65, 'a')}) {
+    INFO("id \"" << bad << "\"");
+    CHECK_THAT(error_of(with_id("P01", bad)), Contains("scene.toml: 'sensor[0].id'") && Contains("is not a valid id"));
+    CHECK_THAT(error_of(with_id("side", bad)), Contains("scene.toml: 'camera[0].id'") && Contains("is not a valid id"));
+  }
+  for (const std::string& good : std::vector<std::string>{"P02", "cam-2", "L_1", "F1.2", std::string(64, 'a')}) {
+    INFO("id \"" << good << "\"");
+    CHECK(error_of(with_id("P01", good)).empty());
+    CHECK(error_of(with_id("side", good)).empty());
+  }
+}
+
+TEST_CASE("a logger faster than the steps logs on its own clock, each tick the nearest step", "[sensors][logger]") {
+  // A replay's soft contacts or explicit dt can make the steps slower than a lab's 10 kHz logger.
+  // Here 3.7 kHz steps (no tick lies halfway between two): a grain rises under the laser at
+  // 0.1 m/s, and every tick must be stamped k / rate_hz and hold the step nearest it.
+  InstrumentSet set = parse_instruments(kDecl, "scene.toml", true);
+  set.photo.clear();
+  const LaserDecl& l = set.lasers[0];
+  const double r = 0.005, dt = 2.7e-4, duration = 0.05, rate_hz = set.logger.rate_hz;
+  REQUIRE(rate_hz * dt > 2);
+  Model m = bare_model(1e5, 0.5, 0.5, r, r, 20);
+  State s = state_of(m, {Vec3(l.x_m, l.y_m, 0.01)}, {r});
+  auto height_m = [](double t) { return 0.01 + 0.1 * t; };
+  const SampledChannels truth =
+      record(set, m, s, duration, dt, [&](State& st) { st.x_m[0] = Vec3(l.x_m, l.y_m, height_m(st.t_s)); });
+  const double last_step_s = std::floor(duration / dt) * dt;
+  REQUIRE(truth.t_s.size() == std::size_t(std::floor((last_step_s + 0.5 * dt) * rate_hz)) + 1);
+  const std::vector<double>& surface = truth.channel("L1/surface_m");
+  for (std::size_t k = 0; k < truth.t_s.size(); ++k) {
+    const double tick_s = double(k) / rate_hz, nearest_step_s = std::round(tick_s / dt) * dt;
+    INFO("tick " << k);
+    CHECK(truth.t_s[k] == tick_s);
+    CHECK(surface[k] == Approx(height_m(nearest_step_s) + r).margin(1e-12));
+  }
+  // The record holds rate_hz x duration samples whatever the step: a rate beyond any logger's is refused.
+  CHECK_THAT(error_of(std::string(kDecl).replace(kDecl.find("rate_hz = 10000"), 15, "rate_hz = 1e13")),
+             Contains("'logger.rate_hz'") && Contains("at most 1e6 Hz"));
+  CHECK(error_of(std::string(kDecl).replace(kDecl.find("rate_hz = 10000"), 15, "rate_hz = 1e6")).empty());
+}
+
 TEST_CASE("a photo cell's crossing is the true front plus its modelled response delay", "[sensors][photo]") {
   // A solid front: rows of 10 mm grains across the whole window, advancing at 1.2 m/s. Under the
   // lab's rule (dark while a centre lies within 7.5 mm) the front reaches the cell when the
