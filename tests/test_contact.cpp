@@ -128,6 +128,47 @@ TEST_CASE("the analytic clamped law: restitution inverts, and damping shortens t
   const double kn = 1e6, m = 1e-3;
   CHECK(clamped_contact_duration_s(kn, m, 0.0) == Approx(std::numbers::pi / std::sqrt(kn / m)).epsilon(1e-12));
   CHECK(clamped_contact_duration_s(kn, m, 0.3) < std::numbers::pi / (std::sqrt(kn / m) * std::sqrt(1 - 0.09)));
+  // Independent reference: m x'' = -k x - c x' (x the overlap, c = 2 zeta sqrt(k m), as in
+  // ContactLaw) integrated by RK4 in units m = k = 1 (so omega0 = 1) from x = 0, x' = 1, until the
+  // force k x + c x' returns to zero (the no-pull clamp ends the contact there, not at x = 0); the
+  // last step is cut by bisection to land on that zero. RK4's error at h = 1e-4, of order h^4, is
+  // far below the 1e-6 asked (the two agree to ~1e-14).
+  struct Reference {
+    double restitution, omega0_duration;
+  };
+  auto integrate = [](double zeta) {
+    const double c = 2 * zeta, h = 1e-4;
+    auto rk4 = [c](double x, double v, double dt, double& x_out, double& v_out) {
+      auto acc = [c](double x, double v) { return -x - c * v; };
+      const double k1x = v, k1v = acc(x, v);
+      const double k2x = v + 0.5 * dt * k1v, k2v = acc(x + 0.5 * dt * k1x, v + 0.5 * dt * k1v);
+      const double k3x = v + 0.5 * dt * k2v, k3v = acc(x + 0.5 * dt * k2x, v + 0.5 * dt * k2v);
+      const double k4x = v + dt * k3v, k4v = acc(x + dt * k3x, v + dt * k3v);
+      x_out = x + dt / 6 * (k1x + 2 * k2x + 2 * k3x + k4x);
+      v_out = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v);
+    };
+    double x = 0, v = 1, t = 0, x1, v1;
+    for (rk4(x, v, h, x1, v1); x1 + c * v1 > 0; rk4(x, v, h, x1, v1)) x = x1, v = v1, t += h;
+    double lo = 0, hi = h;  // the force's zero lies within this last step
+    for (int it = 0; it < 60; ++it) {
+      const double mid = 0.5 * (lo + hi);
+      rk4(x, v, mid, x1, v1);
+      (x1 + c * v1 > 0 ? lo : hi) = mid;
+    }
+    rk4(x, v, lo, x1, v1);
+    return Reference{-v1, t + lo};
+  };
+  for (double zeta : {0.05, 0.25528, 0.5}) {
+    const Reference ref = integrate(zeta);
+    const double omega0_duration = clamped_contact_duration_s(kn, m, zeta) * std::sqrt(kn / m);
+    INFO("zeta " << zeta << ": e " << clamped_restitution(zeta) << ", RK4 minus analytic " << ref.restitution - clamped_restitution(zeta)
+                 << "; omega0 t_c " << omega0_duration << ", RK4 minus analytic " << ref.omega0_duration - omega0_duration);
+    CHECK(std::abs(clamped_restitution(zeta) - ref.restitution) < 1e-6);
+    CHECK(std::abs(omega0_duration - ref.omega0_duration) < 1e-6);
+  }
+  // The reference itself against known values of this law: zeta = 0.25528 gives e ~ 0.5, omega0 t_c ~ 2.715289.
+  CHECK(std::abs(integrate(0.25528).restitution - 0.5) < 1e-4);
+  CHECK(std::abs(integrate(0.25528).omega0_duration - 2.715289) < 1e-5);
 }
 
 TEST_CASE("single impacts match LIGGGHTS 3.8 with its own gamma and time step", "[contact][liggghts]") {

@@ -1,8 +1,16 @@
 // An elastic, frictionless gas (e = 1, mu = 0) in a box, periodic in x and y and closed by
 // elastic walls in z: velocity Verlet must keep the total energy (kinetic + spring) within a
-// relative drift of 1e-4 over 1e5 steps. The error comes from the kink of the force at first
-// touch (O(dt^2) per collision), so the step is 1/100 of a contact here, and a second run at
-// twice the step checks that the error falls with dt^2, as a second-order integrator's must.
+// relative drift of 1e-4 over 1e5 steps. The error comes from the kinks of the force at first
+// touch and at separation: a jump per collision whose size and sign depend on where in a step
+// the contact starts, so the errors add up as a random walk.
+//
+// The worst error over 1e5 steps, measured: 9.6e-4 at t_c/20, the scenes' default step (not
+// held to the spec); 2.2e-4 at t_c/50; 5.0e-5 at t_c/60, the coarsest step tried that meets the
+// 1e-4 spec; 1.7e-5 at t_c/100, the step checked here. Over equal simulated times (0.02 to 0.2
+// s) it falls from t_c/20 to t_c/400 as dt^1.6 to dt^1.8 by a least-squares fit, but the walk's
+// realization changes with the step, so two runs do not give the order: from t_c/50 to t_c/100
+// (1e5 steps each) the error fell 13-fold, from t_c/100 to t_c/200 not at all (1.6e-5). No
+// ratio of runs is checked.
 #include <catch2/catch.hpp>
 
 #include "sim/fill.hpp"
@@ -54,12 +62,11 @@ GasRun run_gas(double steps_per_contact) {
 }  // namespace
 
 TEST_CASE("an elastic frictionless gas conserves energy", "[energy]") {
-  GasRun fine = run_gas(100), coarse = run_gas(50);
-  INFO("max relative energy error over 1e5 steps: " << fine.worst_error << " at dt = t_c/100, "
-       << coarse.worst_error << " at t_c/50; contacts seen " << fine.contacts);
-  CHECK(fine.contacts > 100);  // the gas really collides
-  CHECK(fine.worst_error < 1e-4);
-  CHECK(coarse.worst_error / fine.worst_error > 3.0);  // second order: ~4
+  const GasRun gas = run_gas(100);
+  INFO("max relative energy error over 1e5 steps: " << gas.worst_error << " at dt = t_c/100; contacts seen "
+       << gas.contacts);
+  CHECK(gas.contacts > 100);  // the gas really collides
+  CHECK(gas.worst_error < 1e-4);
 }
 
 TEST_CASE("the velocities at t are velocity Verlet's: a grain in free flight", "[energy]") {

@@ -53,3 +53,17 @@ TEST_CASE("a sphere rolls down a gentle incline at 5/7 g sin", "[incline]") {
   INFO("theta " << theta << " mu " << mu << ": a = " << a << " expected " << expected);
   CHECK(std::abs(a - expected) / expected < 0.01);
 }
+
+TEST_CASE("a sphere just either side of tan(theta) = 3.5 mu: rolls at 0.95, slides at 1.05", "[incline]") {
+  // At the boundary the two accelerations meet (5/7 g sin); 5 % either side they differ by 2 %,
+  // so a friction cap a few per cent off puts the sphere on the wrong side or slides it at the
+  // wrong rate. Rolling at 0.95 takes 95 % of the friction available.
+  const double theta = 20.0, th = theta * std::numbers::pi / 180;
+  const double tan_theta = std::tan(th), sin_theta = std::sin(th), cos_theta = std::cos(th);
+  const double ratio = GENERATE(0.95, 1.05);  // tan(theta) / (3.5 mu)
+  const double mu = tan_theta / (3.5 * ratio);
+  const double expected = ratio < 1 ? 5.0 / 7.0 * 9.81 * sin_theta : 9.81 * (sin_theta - mu * cos_theta);
+  const double a = measured_acceleration(theta, mu);
+  INFO("tan(theta) / 3.5 mu = " << ratio << ", mu " << mu << ": a = " << a << " expected " << expected);
+  CHECK(std::abs(a - expected) / expected < 0.01);
+}
