@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <utility>
 
 #include "sim/neighbors.hpp"
 
@@ -79,7 +80,16 @@ void write_series(const h5::Group& g, const RunSeries& s) {
   }
 }
 
-void read_series(const h5::Group& g, RunSeries& s) {
+// A series read back must be as long as its clock says: a resumed run appends to it, and the run
+// file's writer and the instruments' emulation index it by its clock's samples.
+void check_length(const std::string& path, const h5::Group& g, const std::string& name, std::size_t got,
+                  std::size_t want, const std::string& why) {
+  if (got != want)
+    throw h5::H5Error(path + ": damaged checkpoint: " + g.path() + "/" + name + " holds " + std::to_string(got) +
+                      " values, not " + std::to_string(want) + " (" + why + ")");
+}
+
+void read_series(const std::string& path, const h5::Group& g, RunSeries& s) {
   s.barrier_t_s = g.read_doubles("barrier_t_s");
   s.barrier_normal_n = g.read_doubles("barrier_normal_n");
   s.barrier_dynamic_n = g.read_doubles("barrier_dynamic_n");
@@ -89,23 +99,39 @@ void read_series(const h5::Group& g, RunSeries& s) {
   s.potential_j = g.read_doubles("potential_j");
   s.elastic_j = g.read_doubles("elastic_j");
   s.grains = g.read_doubles("grains");
+  const std::string per_barrier_time = "one per time in " + g.path() + "/barrier_t_s";
+  check_length(path, g, "barrier_normal_n", s.barrier_normal_n.size(), s.barrier_t_s.size(), per_barrier_time);
+  check_length(path, g, "barrier_dynamic_n", s.barrier_dynamic_n.size(), s.barrier_t_s.size(), per_barrier_time);
+  const std::pair<const char*, const std::vector<double>*> energies[] = {
+      {"translational_j", &s.translational_j}, {"rotational_j", &s.rotational_j}, {"potential_j", &s.potential_j},
+      {"elastic_j", &s.elastic_j}, {"grains", &s.grains}};
+  for (const auto& [name, series] : energies)
+    check_length(path, g, name, series->size(), s.energy_t_s.size(), "one per time in " + g.path() + "/energy_t_s");
   // The run's own instruments (s.truth.names, set by the caller) must be the checkpoint's.
   std::string names;
   for (const auto& name : s.truth.names) names += name + "\n";
   if (g.read_text("truth_names") != names)
-    throw h5::H5Error("the checkpoint's instruments differ from this run's; refusing to resume");
+    throw h5::H5Error(path + ": the checkpoint's instruments differ from this run's; refusing to resume");
   s.truth.t_s = g.read_doubles("truth_t_s");
   const std::vector<double> flat = g.read_doubles("truth_values");
   const std::size_t n = s.truth.t_s.size();
+  check_length(path, g, "truth_values", flat.size(), s.truth.names.size() * n,
+               std::to_string(s.truth.names.size()) + " channels x " + std::to_string(n) + " times in " + g.path() +
+                   "/truth_t_s");
   for (std::size_t k = 0; k < s.truth.names.size(); ++k)
     s.truth.values[k].assign(flat.begin() + std::ptrdiff_t(k * n), flat.begin() + std::ptrdiff_t((k + 1) * n));
   for (CameraSeries& c : s.cameras) {  // the run's cameras, set by the caller
     if (!g.has("camera_" + c.id))
-      throw h5::H5Error("the checkpoint has no camera '" + c.id + "'; refusing to resume");
+      throw h5::H5Error(path + ": the checkpoint has no camera '" + c.id + "'; refusing to resume");
     const h5::Group cg = g.open_group("camera_" + c.id);
     c.t_s = cg.read_doubles("t_s");
     c.velocity_px_s = cg.read_doubles("velocity_px_s");
     c.coverage = cg.read_doubles("coverage");
+    const std::size_t cells = std::size_t(c.grid_width) * std::size_t(c.grid_height), frames = c.t_s.size();
+    const std::string grid = std::to_string(c.grid_height) + " x " + std::to_string(c.grid_width) + " cells x " +
+                             std::to_string(frames) + " frames in " + cg.path() + "/t_s";
+    check_length(path, cg, "velocity_px_s", c.velocity_px_s.size(), 2 * cells * frames, "2 x " + grid);
+    check_length(path, cg, "coverage", c.coverage.size(), cells * frames, grid);
   }
 }
 
@@ -159,9 +185,12 @@ void save_checkpoint(const std::string& path, const Model& model, const State& s
 void load_checkpoint(const std::string& path, const Model& model, State& s, RunSeries& series) {
   h5::File f = h5::File::open(path, false);
   h5::Group& r = f.root();
-  if (!r.has_attr("checkpoint_format") || r.attr_int("checkpoint_format") != kFormat)
-    throw h5::H5Error(path + ": the checkpoint was written by another version of flume-twin; "
-                             "start the run afresh (without --resume)");
+  // What to do about either is the caller's to say (a run resumes afresh, a bench bed is settled again).
+  if (!r.has_attr("checkpoint_format"))
+    throw h5::H5Error(path + ": not a flume-twin checkpoint (its root has no checkpoint_format attribute)");
+  if (const std::int64_t format = r.attr_int("checkpoint_format"); format != kFormat)
+    throw h5::H5Error(path + ": a checkpoint of another version of flume-twin (format " + std::to_string(format) +
+                      "; this one reads format " + std::to_string(kFormat) + ")");
   if (r.read_text("scene_text") != model.scene_text || r.attr_int("seed") != std::int64_t(model.seed))
     throw h5::H5Error(path + ": the checkpoint was made from another scene or seed; refusing to resume");
   s = State();
@@ -202,7 +231,7 @@ void load_checkpoint(const std::string& path, const Model& model, State& s, RunS
   s.wall_pairs.wall = narrow<std::int16_t>(stored.wall);
   index_contact_lists(s, pairs);
   s.loads.force_n.assign(model.walls.size(), Vec3::Zero());
-  read_series(r.open_group("series"), series);
+  read_series(path, r.open_group("series"), series);
 }
 
 }  // namespace flume

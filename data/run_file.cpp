@@ -99,6 +99,7 @@ void RunWriter::finish(const RunSeries& series, const InstrumentSet& instruments
   root.attr("dem_neighbors_wall_s", info.stages.neighbors_s);
   root.attr("dem_pass_wall_s", info.stages.contacts_s);
   root.attr("dem_loads_wall_s", info.stages.loads_s);
+  root.attr("dem_steps", info.stages.steps);
   root.attr("rebuilds", info.rebuilds);
   root.attr("threads", std::int64_t(info.threads));
   file_.close();

@@ -65,6 +65,12 @@ struct PairTimes {
 // `key` names the scene key that sets this pair kind's damping.
 PairTimes pair_times(const ContactLaw& law, double m_eff, const std::string& source, const std::string& key) {
   const double w0 = std::sqrt(law.kn_n_per_m / m_eff);
+  // The scene bounds the density and kn; what is left to overflow or underflow is a grain mass
+  // (an extreme diameter), which the contact law's functions must not be given.
+  if (!(std::isfinite(w0) && w0 > 0))
+    throw SceneError(source, "material.diameters_m",
+                     "a contact mass of " + brief_number(m_eff) + " kg (from rho pi d^3 / 6) puts sqrt(kn / m) "
+                     "beyond double precision; check the diameters");
   const double zeta = law.gamma_per_s(m_eff) / (2.0 * w0);
   if (zeta >= 1.0)
     throw SceneError(source, key, "the normal damping is overcritical (zeta = " + std::to_string(zeta) +
@@ -87,7 +93,7 @@ Model compile_model(const Scene& s) {
   m.width_m = W;
   m.length_m = s.flume.length_m;
   const double theta = s.flume.inclination_deg * std::numbers::pi / 180.0;
-  m.gravity_m_s2 = Vec3(9.81 * std::sin(theta), 0.0, -9.81 * std::cos(theta));
+  m.gravity_m_s2 = Vec3(kGravity_m_s2 * std::sin(theta), 0.0, -kGravity_m_s2 * std::cos(theta));
   m.density_kg_m3 = s.material.density_kg_m3;
   for (std::size_t i = 0; i < s.material.diameters_m.size(); ++i)
     if (s.material.counts[i] > 0) m.grains.push_back({s.material.diameters_m[i], s.material.counts[i]});
@@ -120,6 +126,12 @@ Model compile_model(const Scene& s) {
       throw SceneError(s.source, "time.dt_s",
                        "the step " + std::to_string(*s.time.dt_s) + " s is above the explicit stability limit " +
                            std::to_string(m.dt_stability_limit_s) + " s for kn and the lightest grains");
+    // A finer step than steps_per_contact allows adds nothing but steps (1e-300 s: 1e296 of them).
+    if (*s.time.dt_s < m.contact_duration_min_s / kMaxStepsPerContact)
+      throw SceneError(s.source, "time.dt_s",
+                       "the step " + brief_number(*s.time.dt_s) + " s is more than " +
+                           brief_number(kMaxStepsPerContact) + " times shorter than the shortest contact (" +
+                           brief_number(m.contact_duration_min_s) + " s)");
     m.dt_s = *s.time.dt_s;
   } else {
     m.dt_s = m.contact_duration_min_s / s.time.steps_per_contact;
@@ -129,8 +141,20 @@ Model compile_model(const Scene& s) {
                        "the derived step " + std::to_string(m.dt_s) + " s is above the explicit stability limit " +
                            std::to_string(m.dt_stability_limit_s) + " s; use more steps per contact");
   }
-  m.settle_steps = std::llround(s.initial.settle_s / m.dt_s);
-  m.run_steps = std::llround(s.run.duration_s / m.dt_s);
+  // Whole numbers of steps: a span shorter than one step would round to none (a release that
+  // never runs, reported complete), and the count is checked as a double before it is rounded.
+  const double settle_steps = s.initial.settle_s / m.dt_s, run_steps = s.run.duration_s / m.dt_s;
+  const std::string per_step = " (one step is " + brief_number(m.dt_s) + " s)";
+  if (s.initial.settle_s > 0 && settle_steps < 1)
+    throw SceneError(s.source, "initial.settle_s",
+                     "is shorter than one time step" + per_step + "; give 0 for no settling");
+  if (run_steps < 1) throw SceneError(s.source, "run.duration_s", "is shorter than one time step" + per_step);
+  if (settle_steps + run_steps > kMaxSteps)
+    throw SceneError(s.source, settle_steps > run_steps ? "initial.settle_s" : "run.duration_s",
+                     "the run would take " + brief_number(settle_steps + run_steps) + " steps" + per_step +
+                         ", more than the " + brief_number(kMaxSteps) + " a run may take (settling included)");
+  m.settle_steps = std::llround(settle_steps);
+  m.run_steps = std::llround(run_steps);
 
   // Geometry: everything is a box. Thick boxes (pad) keep fast grains from tunnelling.
   const double pad = 0.1;

@@ -47,6 +47,11 @@ struct GrainClass {
   int count;
 };
 
+// The most steps a run may take, settling included: far beyond any flume run (the paper's Table 1
+// takes 9.5 million), and the barrier series, kept at every step after the release (24 bytes a
+// step), would already take 24 GB of memory.
+inline constexpr double kMaxSteps = 1e9;
+
 struct Model {
   std::string source;      // scene file name
   std::string scene_text;  // the scene it was compiled from

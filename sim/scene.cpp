@@ -20,6 +20,15 @@ double grain_mass_kg(double d_m, double rho) { return rho * std::numbers::pi / 6
 // Grains per diameter are stored as int; refuse what would overflow it (far beyond any run).
 constexpr double kMaxGrains = 1e9;
 
+// What solids span, from aerogels to beyond osmium (22,590 kg/m3): a density outside it is a
+// slip of the unit, and would make the step from the contact duration degenerate.
+constexpr double kMinDensity_kg_m3 = 1.0, kMaxDensity_kg_m3 = 1e5;
+// kn is bounded by the grains: no contact of the smallest grains is stiffer than a solid diamond
+// column as wide and as long as one (Young's modulus times the diameter), and none so soft that
+// the largest grain's own weight presses it more than a tenth of its diameter into the base.
+constexpr double kStiffestModulus_pa = 1.2e12;  // diamond
+constexpr double kMaxWeightOverlap = 0.1;       // of the diameter
+
 void read_flume(Reader r, Scene& s) {
   s.flume.length_m = r.number("length_m");
   require_positive(r, "length_m", s.flume.length_m);
@@ -44,6 +53,10 @@ void read_material(Reader r, Scene& s) {
     require_positive(r, "diameters_m[" + std::to_string(i) + "]", m.diameters_m[i]);
   m.density_kg_m3 = r.number("density_kg_m3");
   require_positive(r, "density_kg_m3", m.density_kg_m3);
+  if (!(m.density_kg_m3 >= kMinDensity_kg_m3 && m.density_kg_m3 <= kMaxDensity_kg_m3))
+    r.fail("density_kg_m3", "must lie in [" + brief_number(kMinDensity_kg_m3) + ", " +
+                                brief_number(kMaxDensity_kg_m3) + "] kg/m3, the densities of solids (got " +
+                                brief_number(m.density_kg_m3) + ")");
   const std::size_t n = m.diameters_m.size();
   auto counts = r.opt_numbers("counts");
   auto mass = r.opt_number("mass_kg");
@@ -104,6 +117,19 @@ void read_contact(Reader r, Scene& s) {
   auto& c = s.contact;
   c.kn_n_per_m = r.number("kn_n_per_m");
   require_positive(r, "kn_n_per_m", c.kn_n_per_m);
+  const auto& d = s.material.diameters_m;
+  const double dmin = *std::min_element(d.begin(), d.end()), dmax = *std::max_element(d.begin(), d.end());
+  const double stiffest_n_per_m = kStiffestModulus_pa * dmin;
+  if (c.kn_n_per_m > stiffest_n_per_m)
+    r.fail("kn_n_per_m", "is stiffer than a contact of the smallest grains (" + brief_number(dmin) +
+                             " m) can be: a solid diamond column as wide and as long as one has " +
+                             brief_number(stiffest_n_per_m) + " N/m (got " + brief_number(c.kn_n_per_m) + ")");
+  const double softest_n_per_m =
+      grain_mass_kg(dmax, s.material.density_kg_m3) * kGravity_m_s2 / (kMaxWeightOverlap * dmax);
+  if (c.kn_n_per_m < softest_n_per_m)
+    r.fail("kn_n_per_m", "is too soft: the largest grain's own weight would press it more than a tenth of its "
+                         "diameter into the base; kn must be at least " +
+                             brief_number(softest_n_per_m) + " N/m (got " + brief_number(c.kn_n_per_m) + ")");
   c.kt_over_kn = r.number_or("kt_over_kn", 2.0 / 7.0);
   require_range(r, "kt_over_kn", c.kt_over_kn, 0.0, 1.0);
   auto e = r.opt_number("restitution");
@@ -113,10 +139,11 @@ void read_contact(Reader r, Scene& s) {
   if (e) {
     c.damping = DampingMode::Restitution;
     c.restitution = *e;
-    if (!(*e >= min_clamped_restitution() && *e <= 1))
-      r.fail("restitution", "must lie in [" + std::to_string(min_clamped_restitution()) +
-                                ", 1]: a never-attractive linear contact cannot rebound slower (got " +
-                                std::to_string(*e) + ")");
+    const std::string range = "must lie in [" + std::to_string(min_clamped_restitution()) + ", 1]: ";
+    const std::string got = " (got " + brief_number(*e) + ")";
+    if (*e > 1) r.fail("restitution", range + "a passive dashpot cannot return more energy than came in" + got);
+    if (!(*e >= min_clamped_restitution()))
+      r.fail("restitution", range + "a never-attractive linear contact cannot rebound slower" + got);
   } else if (gp && gw) {
     c.damping = DampingMode::FixedGamma;
     c.gamma_n_particle_per_s = *gp;
@@ -157,6 +184,9 @@ void read_baffle_row(Reader r, Scene& s) {
     if (y0 < 0) r.fail("offset_m", "must not be negative");
     for (double y = y0; y + *bw <= W + 1e-12; y += *bw + *slit) row.baffles_y_m.emplace_back(y, y + *bw);
     if (row.baffles_y_m.empty()) r.fail("baffle_width_m", "no baffle fits across the channel");
+  } else if (slit || bw || offset) {  // the slit form, one of its two widths missing
+    r.fail(slit ? "baffle_width_m" : "slit_width_m",
+           "is required: the slit form needs both 'slit_width_m' and 'baffle_width_m'");
   } else {
     r.fail("baffles_y_m", "is required (or 'slit_width_m' and 'baffle_width_m')");
   }
@@ -213,6 +243,12 @@ void check_slits(const Scene& s, const std::string& source) {
 }
 
 }  // namespace
+
+std::string brief_number(double v) {
+  std::ostringstream os;
+  os << v;
+  return os.str();
+}
 
 double transverse_blockage(const BaffleRowSpec& row, double width_m) {
   double blocked = 0;
@@ -279,7 +315,7 @@ Scene parse_scene(const std::string& text, const std::string& source) {
     if (s.time.dt_s) require_positive(r, "dt_s", *s.time.dt_s);
     s.time.steps_per_contact = r.number_or("steps_per_contact", 20.0);
     if (s.time.dt_s && r.has("steps_per_contact")) r.fail("dt_s", "give either 'dt_s' or 'steps_per_contact', not both");
-    require_range(r, "steps_per_contact", s.time.steps_per_contact, 2.0, 1e6);
+    require_range(r, "steps_per_contact", s.time.steps_per_contact, 2.0, kMaxStepsPerContact);
     r.finish();
   }
   {

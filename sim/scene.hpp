@@ -73,6 +73,13 @@ struct ContactSpec {
   double friction_wall = 0;
 };
 
+// Standard gravity, the one the model tilts into the flume frame.
+inline constexpr double kGravity_m_s2 = 9.81;
+
+// The finest step a scene may ask for, in steps per shortest contact: `steps_per_contact`'s upper
+// bound, and the floor of an explicit `dt_s` (t_c,min / this). Finer steps add no accuracy.
+inline constexpr double kMaxStepsPerContact = 1e6;
+
 struct TimeSpec {
   std::optional<double> dt_s;          // explicit step, refused above the stability limit
   double steps_per_contact = 20;       // otherwise dt = shortest contact duration / this
@@ -115,6 +122,9 @@ struct Scene {
 Scene parse_scene(const std::string& toml_text, const std::string& source_name);
 // Reads a file; a missing, empty or non-TOML file is a SceneError too.
 Scene load_scene(const std::string& path);
+
+// A number for a message, in as few digits as tell it (1e-10, 0.0125, 2.5e+08).
+std::string brief_number(double v);
 
 // Transverse blockage of a row: blocked width / channel width (0..1).
 double transverse_blockage(const BaffleRowSpec& row, double width_m);

@@ -170,6 +170,12 @@ TEST_CASE("an interrupted run resumes to the same bits", "[run][resume]") {
   CHECK(!fs::exists(cut));
   CHECK(fs::exists(cut + ".partial"));
   CHECK(fs::exists(checkpoint_path(cut)));
+  // The checkpoint lies after the start and before the end, so a resume has steps to skip.
+  const std::int64_t total = compile_model(parse_scene(small_scene(5), "small")).total_steps();
+  const std::int64_t from = h5::File::open(checkpoint_path(cut), false).root().attr_int("step");
+  CHECK(from > 0);
+  CHECK(from <= 30000);
+  CHECK(from < total);
   REQUIRE(run_text(small_scene(5), cut, 2, -1, true) == kOk);
   Final a = read_final(full), b = read_final(cut);
   CHECK(a.x == b.x);
@@ -177,15 +183,25 @@ TEST_CASE("an interrupted run resumes to the same bits", "[run][resume]") {
   CHECK(a.barrier == b.barrier);
   CHECK(same_bits(a.instruments, b.instruments));  // the recorded truth is checkpointed; the noise is counter-based
   CHECK(!fs::exists(checkpoint_path(cut)));
+  // Runs are deterministic, so the same bits alone would not tell a resume from a rerun: the
+  // resumed session took only the steps after the checkpoint.
+  CHECK(h5::File::open(full, false).root().attr_int("dem_steps") == total);
+  CHECK(h5::File::open(cut, false).root().attr_int("dem_steps") == total - from);
 
   SECTION("a checkpoint of another scene is refused") {
     REQUIRE(run_text(small_scene(5), cut, 2, 30000) == kInterrupted);
     CHECK_THROWS_WITH(run_text(small_scene(6), cut, 2, -1, true), Catch::Contains("another scene"));
   }
-  SECTION("a damaged checkpoint is refused, not indexed out of bounds") {
+  SECTION("a damaged checkpoint, or a file that is none, is refused with what is wrong with it") {
     REQUIRE(run_text(small_scene(5), cut, 2, 30000) == kInterrupted);
-    {
-      h5::File f = h5::File::open(checkpoint_path(cut), true);
+    const std::string ckpt = checkpoint_path(cut), pristine = temp_path("pristine.ckpt");
+    fs::copy_file(ckpt, pristine, fs::copy_options::overwrite_existing);
+    auto refused = [&](const std::string& what) {
+      CHECK_THROWS_AS(run_text(small_scene(5), cut, 2, -1, true), h5::H5Error);
+      CHECK_THROWS_WITH(run_text(small_scene(5), cut, 2, -1, true), Catch::Contains(ckpt + ": " + what));
+    };
+    {  // a pair that names no grain is not indexed out of bounds
+      h5::File f = h5::File::open(ckpt, true);
       const h5::Group pairs = f.root().open_group("pairs");
       std::vector<std::int64_t> j = pairs.read_int64("j");
       REQUIRE(!j.empty());
@@ -193,8 +209,34 @@ TEST_CASE("an interrupted run resumes to the same bits", "[run][resume]") {
       pairs.remove("j");
       pairs.write("j", j);
     }
-    CHECK_THROWS_WITH(run_text(small_scene(5), cut, 2, -1, true),
-                      Catch::Contains("damaged checkpoint") && Catch::Contains("names no pair of grains"));
+    refused("damaged checkpoint: pair");
+    CHECK_THROWS_WITH(run_text(small_scene(5), cut, 2, -1, true), Catch::Contains("names no pair of grains"));
+    // Series that disagree in length: a truth shorter than its clock used to be read out of bounds,
+    // a barrier load shorter than its time went into a "complete" run file.
+    const std::pair<const char*, std::size_t> shortened[] = {
+        {"truth_values", 0}, {"truth_values", 5}, {"barrier_normal_n", 10}, {"barrier_dynamic_n", 10}, {"elastic_j", 3}};
+    for (const auto& [name, n] : shortened) {
+      INFO(name << " cut to " << n);
+      fs::copy_file(pristine, ckpt, fs::copy_options::overwrite_existing);
+      {
+        h5::File f = h5::File::open(ckpt, true);
+        const h5::Group series = f.root().open_group("series");
+        std::vector<double> v = series.read_doubles(name);
+        REQUIRE(v.size() > n);
+        v.resize(n);
+        series.remove(name);
+        series.write(name, v);
+      }
+      refused("damaged checkpoint: /series/" + std::string(name) + " holds " + std::to_string(n) + " values, not ");
+    }
+    // Another version's checkpoint, and a file that is none (a run file in its place, or given to
+    // `flume bench dem --bed`), are told apart; what to do is left to the caller.
+    fs::copy_file(pristine, ckpt, fs::copy_options::overwrite_existing);
+    h5::File::open(ckpt, true).root().attr("checkpoint_format", std::int64_t(2));
+    refused("a checkpoint of another version of flume-twin (format 2;");
+    fs::copy_file(full, ckpt, fs::copy_options::overwrite_existing);
+    refused("not a flume-twin checkpoint");
+    CHECK_THROWS_WITH(run_text(small_scene(5), cut, 2, -1, true), !Catch::Contains("another version"));
   }
 }
 
@@ -362,6 +404,23 @@ TEST_CASE("the run file holds the scene, snapshots and series", "[run][output]")
   const std::vector<double> every_step = b.read_doubles("force_normal_n");
   const std::size_t per_tick = std::size_t(std::llround(1.0 / (2000 * m.dt_s)));
   CHECK(load[100] == every_step[100 * per_tick]);
+
+  // The dynamic load (grains at 0.1 m/s or more) is the engine's own, step for step and bit for
+  // bit, and never more than the whole normal load.
+  const std::vector<double> dynamic = b.read_doubles("force_dynamic_n");
+  State s = make_initial_state(m);
+  initialize(m, s);
+  std::vector<double> engine;
+  while (s.step < m.total_steps()) {
+    step(m, s);
+    if (s.t_s >= 0) engine.push_back(s.loads.barrier_dynamic_n);
+  }
+  CHECK(test::same_bits(dynamic, engine));
+  REQUIRE(dynamic.size() == every_step.size());
+  std::size_t above_normal = 0;
+  for (std::size_t k = 0; k < dynamic.size(); ++k) above_normal += dynamic[k] > every_step[k];
+  CHECK(above_normal == 0);
+  CHECK(*std::max_element(dynamic.begin(), dynamic.end()) > 0);  // the barrier was hit by moving grains
 }
 
 namespace {

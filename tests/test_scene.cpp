@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <fstream>
 #include <numbers>
 #include <sstream>
 #include <string>
@@ -264,8 +265,15 @@ TEST_CASE("overlapping baffles and overlapping rows are refused", "[scene][baffl
   CHECK_REFUSED(with(kValid, "baffles_y_m = [[0.05, 0.08], [0.12, 0.15]]",
                      "baffles_y_m = [[0.05, 0.08]]\nslit_width_m = 0.05\nbaffle_width_m = 0.02"),
                 "baffle_row[0].baffles_y_m", "not both");
+  // Half of the slit form names the half that is missing.
   CHECK_REFUSED(with(kValid, "baffles_y_m = [[0.05, 0.08], [0.12, 0.15]]", "slit_width_m = 0.05"),
-                "baffle_row[0].baffles_y_m", "is required");
+                "baffle_row[0].baffle_width_m", "is required: the slit form needs both");
+  CHECK_REFUSED(with(kValid, "baffles_y_m = [[0.05, 0.08], [0.12, 0.15]]", "baffle_width_m = 0.02"),
+                "baffle_row[0].slit_width_m", "is required: the slit form needs both");
+  CHECK_REFUSED(with(kValid, "baffles_y_m = [[0.05, 0.08], [0.12, 0.15]]", "offset_m = 0.02"),
+                "baffle_row[0].slit_width_m", "is required: the slit form needs both");
+  CHECK_REFUSED(without(kValid, "baffles_y_m = [[0.05, 0.08], [0.12, 0.15]]"), "baffle_row[0].baffles_y_m",
+                "is required (or 'slit_width_m' and 'baffle_width_m')");
 }
 
 TEST_CASE("a slit narrower than the largest grain is refused", "[scene][baffles]") {
@@ -319,6 +327,52 @@ TEST_CASE("the time step is derived from the contact duration and explicit ones 
   // Two steps per contact with a stiff tangential spring overshoots the stability limit.
   CHECK_REFUSED(adding(kValid + "[time]\nsteps_per_contact = 2\n", "[contact]", "kt_over_kn = 1.0"),
                 "time.steps_per_contact", "above the explicit stability limit");
+}
+
+TEST_CASE("every span is at least one step, a run at most 1e9, and dt never degenerate", "[scene][time]") {
+  const Model m = compile(kValid);  // dt = 11.3 us
+  // A span shorter than one step would round to no steps, and the run would be reported complete.
+  CHECK_REFUSED(with(kValid, "duration_s = 0.5", "duration_s = 1e-6"), "run.duration_s",
+                "is shorter than one time step (one step is " + brief_number(m.dt_s) + " s)");
+  CHECK_REFUSED(with(kValid, "settle_s = 0.1", "settle_s = 1e-7"), "initial.settle_s", "shorter than one time step");
+  CHECK(compile(with(kValid, "duration_s = 0.5", "duration_s = " + num(m.dt_s))).run_steps == 1);
+  CHECK(compile(with(kValid, "settle_s = 0.1", "settle_s = 0")).settle_steps == 0);  // no settling
+  // More steps than an int64 holds (or than a run could finish) must not wrap or saturate.
+  CHECK_REFUSED(with(kValid, "duration_s = 0.5", "duration_s = 1e300"), "run.duration_s",
+                "more than the 1e+09 a run may take");
+  CHECK_REFUSED(with(kValid, "duration_s = 0.5", "duration_s = 1e10"), "run.duration_s", "more than the 1e+09");
+  CHECK_REFUSED(with(kValid, "settle_s = 0.1", "settle_s = 1e300"), "initial.settle_s", "more than the 1e+09");
+  const double most_s = (kMaxSteps - double(m.settle_steps)) * m.dt_s;
+  const Model longest = compile(with(kValid, "duration_s = 0.5", "duration_s = " + num(0.999 * most_s)));
+  CHECK(double(longest.total_steps()) <= kMaxSteps);
+  CHECK_REFUSED(with(kValid, "duration_s = 0.5", "duration_s = " + num(1.001 * most_s)), "run.duration_s",
+                "more than the 1e+09");
+  // An explicit step finer than steps_per_contact allows.
+  CHECK_REFUSED(kValid + "[time]\ndt_s = 1e-300\n", "time.dt_s", "1e+06 times shorter than the shortest contact");
+  const std::string brief = with(with(kValid, "duration_s = 0.5", "duration_s = 0.01"), "settle_s = 0.1", "settle_s = 0");
+  CHECK(compile(brief + "[time]\ndt_s = " + num(m.contact_duration_min_s / kMaxStepsPerContact) + "\n").dt_s > 0);
+}
+
+TEST_CASE("kn and the density are refused by name beyond what grains can be", "[scene][contact][material]") {
+  // Such values would make the derived step degenerate (1e-153 s, or longer than the run); a
+  // density of 1e-300 overflowed the contact law's arithmetic and escaped as an unnamed
+  // "contact damping ratio must lie in [0, 1)".
+  CHECK_REFUSED(with(kValid, "kn_n_per_m = 1.0e5", "kn_n_per_m = 1e300"), "contact.kn_n_per_m",
+                "stiffer than a contact of the smallest grains (0.01 m) can be");
+  CHECK_REFUSED(with(kValid, "kn_n_per_m = 1.0e5", "kn_n_per_m = 1e-10"), "contact.kn_n_per_m", "is too soft");
+  for (const char* rho : {"1e300", "1e-100", "1e-300", "2.65e6", "0.5"}) {
+    INFO("density " << rho);
+    CHECK_REFUSED(with(kValid, "density_kg_m3 = 2650", std::string("density_kg_m3 = ") + rho),
+                  "material.density_kg_m3", "must lie in [1, 100000] kg/m3");
+  }
+  // The bounds are far from any real scene: kn of glass-bead size, the paper's 1e8 for 5 mm grains.
+  CHECK_FALSE(outcome_of(with(kValid, "kn_n_per_m = 1.0e5", "kn_n_per_m = 1e8")).refused);
+  CHECK_FALSE(outcome_of(with(kValid, "kn_n_per_m = 1.0e5", "kn_n_per_m = 100")).refused);
+  CHECK_FALSE(outcome_of(with(kValid, "density_kg_m3 = 2650", "density_kg_m3 = 20000")).refused);
+  // A mass beyond double precision (grains of 1e-150 m) is named, not passed to the contact law.
+  CHECK_REFUSED(with(with(kValid, "diameters_m = [0.01]", "diameters_m = [1e-150]"), "kn_n_per_m = 1.0e5",
+                     "kn_n_per_m = 1e-140"),
+                "material.diameters_m", "beyond double precision");
 }
 
 TEST_CASE("grains that do not fit in the container are refused", "[scene][fill]") {
@@ -409,6 +463,17 @@ TEST_CASE("restitution must lie in the range the clamped linear contact can repr
     CHECK_REFUSED(with(kValid, "restitution = 0.5", std::string("restitution = ") + e), "contact.restitution",
                   "must lie in [0.135");
   }
+  // Each bound with its own reason: above 1 the dashpot would have to give energy, below e_min the
+  // clamped contact would have to be overdamped.
+  for (const char* e : {"1.5", "1.1"}) {
+    INFO("e = " << e);
+    CHECK_REFUSED(with(kValid, "restitution = 0.5", std::string("restitution = ") + e), "contact.restitution",
+                  "a passive dashpot cannot return more energy than came in (got " + std::string(e) + ")");
+    CHECK_THAT(outcome_of(with(kValid, "restitution = 0.5", std::string("restitution = ") + e)).what,
+               !Contains("rebound slower"));
+  }
+  CHECK_REFUSED(with(kValid, "restitution = 0.5", "restitution = 0.1"), "contact.restitution",
+                "cannot rebound slower (got 0.1)");
   CHECK_FALSE(outcome_of(with(kValid, "restitution = 0.5", "restitution = 1.0")).refused);
   CHECK_FALSE(outcome_of(with(kValid, "restitution = 0.5", "restitution = 0.14")).refused);
   CHECK_REFUSED(with(kValid, "kn_n_per_m = 1.0e5", "kn_n_per_m = 1.0e5\nkt_over_kn = 1.5"), "contact.kt_over_kn",
@@ -443,6 +508,20 @@ TEST_CASE("a periodic channel must be wide enough for the neighbour grid", "[sce
   const std::string periodic = with(adding(kValid, "[flume]", "sides = \"periodic\""), kRow, "");
   CHECK_FALSE(outcome_of(with(periodic, "width_m = 0.2", "width_m = 0.04")).refused);
   CHECK_REFUSED(with(periodic, "width_m = 0.2", "width_m = 0.03"), "flume.width_m", "at least 3 neighbour cells");
+  // The cells are 2 r_max + skin = 1.2 d_max wide: 3.3 d_max (enough for cells of 1.1 d_max) is not.
+  const Model m = compile(periodic);
+  const double cell_over_d = (2 * m.r_max_m + m.skin_m) / (2 * m.r_max_m);
+  CHECK(cell_over_d == Approx(1.2));
+  CHECK_FALSE(outcome_of(with(periodic, "width_m = 0.2", "width_m = 0.0361")).refused);
+  CHECK_REFUSED(with(periodic, "width_m = 0.2", "width_m = 0.0359"), "flume.width_m", "at least 3 neighbour cells");
+  CHECK_REFUSED(with(periodic, "width_m = 0.2", "width_m = 0.033"), "flume.width_m", "at least 3 neighbour cells");
+  // ... and data/SCENE.md states the same rule.
+  std::ifstream doc(std::string(FLUME_SOURCE_DIR) + "/data/SCENE.md");
+  REQUIRE(doc);
+  const std::string text((std::istreambuf_iterator<char>(doc)), std::istreambuf_iterator<char>());
+  std::ostringstream rule;
+  rule << "W ≥ 3 × (2 r_max + skin) = 3 × " << cell_over_d << " × d_max";
+  CHECK_THAT(text, Contains(rule.str()));
 }
 
 TEST_CASE("the block release: the paper's block with an initial velocity", "[scene][block]") {
