@@ -3,6 +3,7 @@
 #include <set>
 #include <sstream>
 
+#include "sim/model.hpp"
 #include "sim/toml_reader.hpp"
 
 namespace flume {
@@ -67,8 +68,7 @@ std::string read_id(Reader& r) {
 // file's copy) has no flume to check against. Photo cells and lasers stand in the channel, from
 // the gate to the end of the base and between the side walls; a load cell measures the barrier
 // (sensors/recorder.cpp reads the barrier's load wherever it is declared), so it stands on it:
-// from its upstream face to its back, 0.1 m downstream (the barrier's box, data/SCENE.md).
-constexpr double kBarrierThickness_m = 0.1;
+// from its upstream face to its back (the barrier's box, kWallThickness_m deep, sim/model.hpp).
 void require_within(const Reader& r, const char* key, double v, double lo_m, double hi_m, const std::string& where) {
   if (!(v >= lo_m && v <= hi_m))
     r.fail(key, "lies outside " + where + ", " + std::to_string(lo_m) + " .. " + std::to_string(hi_m) + " m (got " +
@@ -81,7 +81,7 @@ void check_position(const Reader& r, const toml::table& root, const std::string&
   if (kind == "load") {
     // Without a barrier the sampler refuses the load cell itself (InstrumentSampler).
     if (const std::optional<double> bx_m = root["barrier"]["x_m"].value<double>())
-      require_within(r, "x_m", x_m, *bx_m, *bx_m + kBarrierThickness_m, "the barrier it measures (barrier.x_m to its back)");
+      require_within(r, "x_m", x_m, *bx_m, *bx_m + kWallThickness_m, "the barrier it measures (barrier.x_m to its back)");
   } else {
     require_within(r, "x_m", x_m, 0.0, *length_m, "the channel (the gate to flume.length_m)");
   }

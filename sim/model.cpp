@@ -156,8 +156,8 @@ Model compile_model(const Scene& s) {
   m.settle_steps = std::llround(settle_steps);
   m.run_steps = std::llround(run_steps);
 
-  // Geometry: everything is a box. Thick boxes (pad) keep fast grains from tunnelling.
-  const double pad = 0.1;
+  // Geometry: everything is a box, kWallThickness_m deep behind its face.
+  const double pad = kWallThickness_m;
   const double x0 = s.container ? s.container->back_wall_x_m : std::min(0.0, s.initial.block_x_min_m);
   const double xend = s.flume.length_m;
   const double top = s.flume.wall_height_m;

@@ -52,6 +52,10 @@ struct GrainClass {
 // step), would already take 24 GB of memory.
 inline constexpr double kMaxSteps = 1e9;
 
+// How thick the flume's walls are (the base, the side walls, the barrier and the back walls are
+// boxes this deep behind their faces): thick, so that fast grains do not tunnel through [m].
+inline constexpr double kWallThickness_m = 0.1;
+
 struct Model {
   std::string source;      // scene file name
   std::string scene_text;  // the scene it was compiled from

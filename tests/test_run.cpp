@@ -494,6 +494,15 @@ TEST_CASE("a run that blows up stops with a clear status and keeps its file", "[
   s.set_velocity(7, Vec3::Zero());
   s.x_m[7] = Vec3(0.3, 0.05, -0.05);  // deep inside the base
   CHECK_THAT(divergence(m, s), Catch::Contains("went through the wall 'base'"));
+  // Out on the far side of a wall, past its box: a grain that sank through a soft contact.
+  s.x_m[7] = Vec3(0.3, 0.05, -0.3);  // under the base
+  CHECK_THAT(divergence(m, s), Catch::Contains("went through the wall 'base'"));
+  s.x_m[7] = Vec3(0.3, 0.25, 0.01);  // beyond the right side wall (the channel is 0.1 m wide)
+  CHECK_THAT(divergence(m, s), Catch::Contains("went through the wall 'right_wall'"));
+  s.x_m[7] = Vec3(0.3, -0.15, 0.01);  // beyond the left one
+  CHECK_THAT(divergence(m, s), Catch::Contains("went through the wall 'left_wall'"));
+  s.x_m[7] = Vec3(0.3, 0.0 + 0.9 * s.r_m[7], 0.01);  // in the channel, touching the left wall: healthy
+  CHECK(divergence(m, s).empty());
 }
 
 TEST_CASE("a diverging run stops, exits 3 and keeps what it wrote, marked diverged", "[run][divergence]") {

@@ -37,9 +37,15 @@ std::shared_ptr<spdlog::logger> log() {
   return logger;
 }
 
-std::int64_t every_steps(double hz, double dt) {
-  return hz > 0 ? std::max<std::int64_t>(1, std::llround(1.0 / (hz * dt))) : 0;
+// Steps between events `seconds` apart (snapshots, checkpoints), at least one; 0 for none. One
+// longer than the run (total steps) comes never within it: taken as total + 1 before rounding, so
+// that a tiny rate or a huge interval cannot overflow the count.
+std::int64_t steps_apart(double seconds, double dt, std::int64_t total) {
+  if (!(seconds > 0)) return 0;
+  const double steps = seconds / dt;
+  return steps >= double(total) ? total + 1 : std::max<std::int64_t>(1, std::llround(steps));
 }
+std::int64_t every_steps(double hz, double dt, std::int64_t total) { return hz > 0 ? steps_apart(1.0 / hz, dt, total) : 0; }
 
 }  // namespace
 
@@ -98,7 +104,11 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
   if (opt.resume) {
     if (!std::filesystem::exists(ckpt))
       throw h5::H5Error(ckpt + ": no checkpoint to resume from (run without --resume to start afresh)");
-    load_checkpoint(ckpt, model, state, series);
+    try {
+      load_checkpoint(ckpt, model, state, series);
+    } catch (const h5::H5Error& e) {  // whatever is wrong with it, the way on is a fresh run
+      throw h5::H5Error(std::string(e.what()) + "; start the run afresh (without --resume)");
+    }
     // The frames so far must be in the format the run goes on with (the video is made of them all).
     for (std::size_t c = 0; c < instruments.cameras.size(); ++c) {
       const std::string dir = frames_dir + "/" + instruments.cameras[c].id;
@@ -121,9 +131,9 @@ int run_scene(const Scene& scene, const RunOptions& opt) {
     writer.snapshot(state);
   }
 
-  const std::int64_t snap_every = every_steps(model.snapshot_hz, model.dt_s);
-  const std::int64_t energy_every = every_steps(model.energy_hz, model.dt_s);
-  const std::int64_t ckpt_every = std::max<std::int64_t>(1, std::llround(model.checkpoint_every_s / model.dt_s));
+  const std::int64_t snap_every = every_steps(model.snapshot_hz, model.dt_s, model.total_steps());
+  const std::int64_t energy_every = every_steps(model.energy_hz, model.dt_s, model.total_steps());
+  const std::int64_t ckpt_every = std::max<std::int64_t>(1, steps_apart(model.checkpoint_every_s, model.dt_s, model.total_steps()));
   constexpr std::int64_t health_every = 500;
 
   g_interrupted = false;
