@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <charconv>
 #include <optional>
-#include <sstream>
 #include <cstdio>
 #include <iostream>
 #include <stdexcept>
@@ -89,12 +88,7 @@ const CLI::Range kThreadRange(1, 1024);
 
 // A finite number in [lo, hi]: CLI::Range lets NaN through (every comparison with it is false).
 CLI::Validator finite_in(double lo, double hi) {
-  auto number = [](double v) {
-    std::ostringstream os;
-    os << v;
-    return os.str();
-  };
-  const std::string range = "[" + number(lo) + ", " + number(hi) + "]";
+  const std::string range = "[" + brief_number(lo) + ", " + brief_number(hi) + "]";
   return CLI::Validator(
       [lo, hi, range](std::string& text) -> std::string {
         double v = 0;
