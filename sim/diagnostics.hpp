@@ -22,8 +22,10 @@ std::string divergence(const Model& model, const State& state);
 // The restitution of a head-on impact at the model's own time step, of two of its smallest grains
 // (wall: one of them against a flat wall), averaged over where in a step the contact begins. The
 // dashpot sees half-step velocities (as in LIGGGHTS), so at few steps per contact e falls short
-// of the law's own, clamped_restitution(zeta): by some 8 % at e = 0.3 and 3 % at e = 0.5 with 20
-// steps per contact, under 1 % from about 200. `flume check` and the run's log report it.
+// of the law's own, clamped_restitution(zeta), to first order in the step: with 20 steps per
+// contact the mean by 2.8 % at e = 0.3 and 1.0 % at e = 0.5 (single impacts, by the phase, from
+// +2 % to -8 % and from +2 % to -4 %), with 200 by a tenth of that. `flume check` and the run's
+// log report it.
 double restitution_at_step(const Model& model, bool wall);
 // The law's restitution as the step goes to zero, for the same impact.
 double restitution_as_dt_to_zero(const Model& model, bool wall);
