@@ -4,7 +4,6 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
-#include <numbers>
 #include <sstream>
 
 #include "sim/neighbors.hpp"
@@ -156,7 +155,7 @@ double restitution_at_step(const Model& model, bool wall) {
 }
 
 double restitution_as_dt_to_zero(const Model& model, bool wall) {
-  const double r = model.r_min_m, mass = model.density_kg_m3 * 4.0 / 3.0 * std::numbers::pi * r * r * r;
+  const double mass = grain_mass_kg(2 * model.r_min_m, model.density_kg_m3);
   const double m_eff = wall ? mass : 0.5 * mass;
   const ContactLaw& law = wall ? model.grain_wall : model.grain_grain;
   return clamped_restitution(law.gamma_per_s(m_eff) / (2 * std::sqrt(law.kn_n_per_m / m_eff)));

@@ -56,8 +56,6 @@ Wall box(std::string name, WallRole role, Vec3 lo, Vec3 hi) {
   return w;
 }
 
-double grain_mass(double d, double rho) { return rho * std::numbers::pi / 6.0 * d * d * d; }
-
 // Time scales of one pair kind with effective mass m_eff.
 struct PairTimes {
   double duration_s, stability_s;
@@ -112,11 +110,11 @@ Model compile_model(const Scene& s) {
   const bool fixed = s.contact.damping == DampingMode::FixedGamma;
   const std::string gg_key = fixed ? "contact.gamma_n_particle_per_s" : "contact.restitution";
   const std::string gw_key = fixed ? "contact.gamma_n_wall_per_s" : "contact.restitution";
-  const double m_min = grain_mass(dmin, m.density_kg_m3);
+  const double m_min = grain_mass_kg(dmin, m.density_kg_m3);
   PairTimes gg = pair_times(m.grain_grain, 0.5 * m_min, s.source, gg_key);
   PairTimes gw = pair_times(m.grain_wall, m_min, s.source, gw_key);
   // With fixed gamma the damping ratio varies with size; check the heaviest grains too.
-  const double m_max = grain_mass(dmax, m.density_kg_m3);
+  const double m_max = grain_mass_kg(dmax, m.density_kg_m3);
   pair_times(m.grain_grain, 0.5 * m_max, s.source, gg_key);
   pair_times(m.grain_wall, m_max, s.source, gw_key);
   m.contact_duration_min_s = std::min(gg.duration_s, gw.duration_s);

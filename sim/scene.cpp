@@ -15,8 +15,6 @@
 namespace flume {
 namespace {
 
-double grain_mass_kg(double d_m, double rho) { return rho * std::numbers::pi / 6.0 * d_m * d_m * d_m; }
-
 // Grains per diameter are stored as int; refuse what would overflow it (far beyond any run).
 constexpr double kMaxGrains = 1e9;
 

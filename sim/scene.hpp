@@ -2,6 +2,7 @@
 // A scene is the editable description of one flume run (a TOML file). It is parsed and
 // validated once, here, into typed structs; compile_model() (model.hpp) turns it into the
 // immutable Model the engine runs. Every validation failure throws SceneError naming the key.
+#include <numbers>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -122,6 +123,9 @@ struct Scene {
 Scene parse_scene(const std::string& toml_text, const std::string& source_name);
 // Reads a file; a missing, empty or non-TOML file is a SceneError too.
 Scene load_scene(const std::string& path);
+
+// The mass of a grain of diameter d_m and density rho [kg].
+inline double grain_mass_kg(double d_m, double rho_kg_m3) { return rho_kg_m3 * std::numbers::pi / 6.0 * d_m * d_m * d_m; }
 
 // A number for a message, in as few digits as tell it (1e-10, 0.0125, 2.5e+08).
 std::string brief_number(double v);
